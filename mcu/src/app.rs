@@ -16,9 +16,9 @@
 //! [`PLAN_CAPACITY`] = 64 KiB of the 128 KiB SRAM hold the plan (a static, not the stack).
 //! The 20-joint, 10 s, 100 Hz example plan (one keyframe per tick) is 21,201 bytes, so the
 //! store holds about 31 s of such a plan (21 bytes per keyframe), or much longer plans with
-//! sparser keyframes (the player interpolates). The rest of SRAM is left for the stack, the
-//! link and bus buffers (~2 KiB) and the execution monitor of issue 6 (writhe matrices and
-//! fits for three fingers: a few KiB).
+//! sparser keyframes (the player interpolates). The rest of SRAM is left for the stack and
+//! the link and bus buffers (~2 KiB); the execution monitor's 18.5 KB are a static of their
+//! own, in the CCM on the real board (see [`crate::monitor`]).
 //!
 //! # Ticks
 //!
@@ -255,15 +255,16 @@ pub struct App {
     runs_ended: u32,
     rx_lost_logged: u32,
     overruns: u32,
-    /// The execution monitor (issue 6, `crate::monitor`).
-    monitor: MonitorSide,
+    /// The execution monitor (issue 6, `crate::monitor`): a static (`monitor::take_monitor`).
+    monitor: &'static mut MonitorSide,
 }
 
 impl App {
-    /// The application around `ctrl`, starting at `now`. `assume_pose_without_servos`:
-    /// `board::ASSUME_POSE_WITHOUT_SERVOS` (see the arm policy).
+    /// The application around `ctrl` and `monitor`, starting at `now`.
+    /// `assume_pose_without_servos`: `board::ASSUME_POSE_WITHOUT_SERVOS` (see the arm policy).
     pub fn new(
         ctrl: &'static mut PlanController,
+        monitor: &'static mut MonitorSide,
         now: Instant,
         assume_pose_without_servos: bool,
     ) -> Self {
@@ -282,7 +283,7 @@ impl App {
             runs_ended: 0,
             rx_lost_logged: 0,
             overruns: 0,
-            monitor: MonitorSide::new(),
+            monitor,
         }
     }
 
@@ -305,6 +306,9 @@ impl App {
                 .poll_reads(&mut self.servo, header, self.ticks.stepped, playing);
         }
         self.run_due_ticks(now, bus, meter);
+        while let Some(report) = self.monitor.take_report() {
+            self.send_reply(CtrlMsg::Monitor(report), host);
+        }
         if self.monitor.take_status_due() {
             let status = self.ctrl.status(self.frames.counters());
             self.send_reply(CtrlMsg::Status(status), host);
@@ -342,7 +346,8 @@ impl App {
         let mut step = self.ctrl.step(tick);
         let step_work = meter.since(mark);
         if let Some(s) = step.as_mut() {
-            self.monitor.on_tick(tick, s, self.ctrl, meter);
+            let time_ms = u32::try_from(now.as_millis()).unwrap_or(u32::MAX);
+            self.monitor.on_tick(tick, time_ms, s, self.ctrl, meter);
         }
         if let (Some(step), Some(header)) = (step.as_ref(), self.ctrl.store().header()) {
             let ids = JointIds::of(header);
@@ -573,7 +578,7 @@ impl App {
                     );
                 }
             },
-            CtrlMsg::Status(_) => {}
+            CtrlMsg::Status(_) | CtrlMsg::Monitor(_) => {}
         }
     }
 

@@ -61,8 +61,12 @@ fn main() -> ! {
     #[cfg(feature = "board-stm32f405")]
     let meter = regrasp_mcu::ports::NoMeter;
 
+    let Some(monitor) = regrasp_mcu::monitor::take_monitor() else {
+        error!("monitor already taken");
+        board::exit(Outcome::Failure)
+    };
     let start = clock.now();
-    let mut app = App::new(ctrl, start, board::ASSUME_POSE_WITHOUT_SERVOS);
+    let mut app = App::new(ctrl, monitor, start, board::ASSUME_POSE_WITHOUT_SERVOS);
     let mut runs_ended = 0;
     loop {
         let now = clock.now();

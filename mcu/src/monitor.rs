@@ -31,14 +31,30 @@
 //!   there. The last [`HISTORY`] ticks are kept (2.56 s at 100 Hz); a last good tick further
 //!   back retreats as far as that.
 //!
-//! Every divergence and the first stale servo raise the status fault bits
-//! ([`regrasp_protocol::monitor_section::fault`]), send an unsolicited status to the host and
-//! are logged (defmt on the real board) with time, finger, kind, expected and measured state.
+//! The player is stopped with [`Controller::stop`](regrasp_protocol::controller::Controller::stop),
+//! which stops it as a host Stop would but leaves the host's session and retry cache alone.
 //!
-//! The player is stopped the way the host would stop it: a Stop request carried out by the
-//! controller, between two hellos of this build (the first makes sure the session accepts it,
-//! the second clears the controller's retry cache, so that no host request id can be mistaken
-//! for a retry of this internal one). [`MONITOR_REQUEST_ID`] marks it in the logs.
+//! # Reports to the host
+//!
+//! A [`MonitorReport`] goes to the host ([`CtrlMsg::Monitor`](regrasp_protocol::messages::CtrlMsg::Monitor),
+//! unsolicited) when the verdict *changes*, not at every step (see
+//! [`MonitorReport::is_news_after`]): the run's first step, every change of verdict kind,
+//! finger, divergence reason or stale servo, and every measured transition. Each is also
+//! logged (defmt on the real board; `warn` for divergences and stale servos, `info` for the
+//! rest). Every divergence and the first stale servo also raise the status fault bits
+//! ([`regrasp_protocol::monitor_section::fault`]), send an unsolicited status and are logged
+//! in full (tick first seen, kind, policy).
+//!
+//! # Memory
+//!
+//! The monitor's state (plan sections decoded, tracker, goal history: 18.5 KB) is a `static`
+//! ([`take_monitor`]), not part of the application on the main stack: in the STM32F405's 64 KiB
+//! of core-coupled RAM on the real board (`.ccmram`, see `memory.x`), in ordinary RAM under
+//! QEMU, whose `netduinoplus2` does not map the CCM (QEMU 7.2: `info mtree` shows flash and
+//! SRAM only).
+
+use core::mem::MaybeUninit;
+use core::sync::atomic::{AtomicBool, Ordering};
 
 use regrasp_core::monitor::{
     DivergencePolicy, FingerCheck, Monitor, MonitorConfig, Reading, Tick, Timing, Verdict,
@@ -46,7 +62,8 @@ use regrasp_core::monitor::{
 };
 use regrasp_core::playback::{PlayState, Step, MAX_JOINTS};
 use regrasp_core::taxonomy::{finger_token, Finger};
-use regrasp_protocol::messages::{Hello, HostMsg, Request};
+use regrasp_protocol::heapless::Deque;
+use regrasp_protocol::messages::{MonitorReport, PolicyAction, ReportVerdict, ReportedState};
 use regrasp_protocol::monitor_section::{decode_plan, fault, MonitorPlan};
 use regrasp_protocol::plan::{PlanHeader, PlanView};
 
@@ -57,13 +74,105 @@ use crate::{info, warn};
 
 /// Ticks of goals kept for the retreat policy.
 pub const HISTORY: usize = 256;
-/// Request id of the monitor's own stop (logs only: see the module docs).
-pub const MONITOR_REQUEST_ID: u16 = 0xFFFF;
+/// Reports waiting to be sent (the application drains them every pass of its loop; more
+/// than one only after a catch-up of several ticks).
+pub const REPORT_QUEUE: usize = 8;
 /// Hand models built into this firmware, for plans that name one by hash instead of carrying
 /// it: none yet (plans carry their kinematics).
 pub const BUILT_IN_MODELS: &[&[u8]] = &[];
 /// Most monitored joints (three fingers of at most four joints).
 const MAX_MONITORED: usize = 12;
+
+/// The monitor's memory (see the module docs): core-coupled RAM on the real board, ordinary
+/// RAM under QEMU; either way not zeroed or copied at boot (NOLOAD), written in place by
+/// [`take_monitor`].
+#[cfg_attr(feature = "board-stm32f405", link_section = ".ccmram.MONITOR")]
+#[cfg_attr(not(feature = "board-stm32f405"), link_section = ".uninit.MONITOR")]
+static mut MONITOR: MaybeUninit<MonitorSide> = MaybeUninit::uninit();
+static MONITOR_TAKEN: AtomicBool = AtomicBool::new(false);
+
+/// The firmware's monitor, a static initialised in place. `Some` once: later calls get
+/// `None`.
+pub fn take_monitor() -> Option<&'static mut MonitorSide> {
+    if MONITOR_TAKEN.swap(true, Ordering::AcqRel) {
+        return None;
+    }
+    // SAFETY: the flag above hands out this reference at most once, and nothing else names
+    // the static, so it is never aliased; it is initialised before the reference is made.
+    unsafe {
+        let slot = &mut *core::ptr::addr_of_mut!(MONITOR);
+        Some(init_monitor(slot))
+    }
+}
+
+/// Writes [`MonitorSide::new`]'s value field by field: `slot.write(MonitorSide::new())` built
+/// the value on the stack first (an 11.5 KB frame at boot, measured in the disassembly), most
+/// of it the goal history's zeros.
+#[inline(never)]
+fn init_monitor(slot: &'static mut MaybeUninit<MonitorSide>) -> &'static mut MonitorSide {
+    use core::ptr::addr_of_mut;
+    let p = slot.as_mut_ptr();
+    // SAFETY: `p` is valid for writes and aligned (it is the static's slot); every field is
+    // written below before the reference is made (`every_field_is_written` stops compiling
+    // when a field is added), and all-zero bytes are valid arrays of integers.
+    unsafe {
+        addr_of_mut!((*p).plan).write(None);
+        addr_of_mut!((*p).monitor).write(None);
+        addr_of_mut!((*p).readings).write([None; MAX_JOINTS]);
+        addr_of_mut!((*p).order).write([0; MAX_MONITORED]);
+        addr_of_mut!((*p).order_len).write(0);
+        addr_of_mut!((*p).next).write(0);
+        addr_of_mut!((*p).in_flight).write(None);
+        addr_of_mut!((*p).history.goals).write_bytes(0, 1);
+        addr_of_mut!((*p).history.plan_ticks).write_bytes(0, 1);
+        addr_of_mut!((*p).history.head).write(0);
+        addr_of_mut!((*p).history.len).write(0);
+        addr_of_mut!((*p).retreat).write(None);
+        addr_of_mut!((*p).divergences).write(0);
+        addr_of_mut!((*p).stale_reported).write(false);
+        addr_of_mut!((*p).status_due).write(false);
+        addr_of_mut!((*p).stats).write(MonitorStats::default());
+        addr_of_mut!((*p).plan_id).write(0);
+        addr_of_mut!((*p).action).write(PolicyAction::None);
+        addr_of_mut!((*p).last_report).write(None);
+        addr_of_mut!((*p).reports_made).write(0);
+        addr_of_mut!((*p).reports).write(Deque::new());
+        addr_of_mut!((*p).reports_dropped).write(0);
+        slot.assume_init_mut()
+    }
+}
+
+/// Compiles only while [`init_monitor`] names every field (no `..` in the patterns).
+#[allow(dead_code)]
+fn every_field_is_written(m: MonitorSide) {
+    let MonitorSide {
+        plan: _,
+        monitor: _,
+        readings: _,
+        order: _,
+        order_len: _,
+        next: _,
+        in_flight: _,
+        history:
+            History {
+                goals: _,
+                plan_ticks: _,
+                head: _,
+                len: _,
+            },
+        retreat: _,
+        divergences: _,
+        stale_reported: _,
+        status_due: _,
+        stats: _,
+        plan_id: _,
+        action: _,
+        last_report: _,
+        reports_made: _,
+        reports: _,
+        reports_dropped: _,
+    } = m;
+}
 
 /// The goals of the last [`HISTORY`] playing ticks.
 struct History {
@@ -155,6 +264,16 @@ pub struct MonitorSide {
     stale_reported: bool,
     status_due: bool,
     stats: MonitorStats,
+    plan_id: u32,
+    /// What the policy did (for the reports).
+    action: PolicyAction,
+    /// The last report made in this run (what the next must differ from).
+    last_report: Option<MonitorReport>,
+    /// Reports made, for their numbers.
+    reports_made: u16,
+    reports: Deque<MonitorReport, REPORT_QUEUE>,
+    /// Reports dropped because the queue was full.
+    reports_dropped: u32,
 }
 
 impl Default for MonitorSide {
@@ -187,6 +306,12 @@ impl MonitorSide {
                 work_total: 0,
                 work_max: 0,
             },
+            plan_id: 0,
+            action: PolicyAction::None,
+            last_report: None,
+            reports_made: 0,
+            reports: Deque::new(),
+            reports_dropped: 0,
         }
     }
 
@@ -199,37 +324,45 @@ impl MonitorSide {
         let Some(view) = view else {
             return;
         };
-        match decode_plan::<f32>(&view, BUILT_IN_MODELS) {
-            Ok(None) => info!("monitor: the plan has no monitor sections; playing unmonitored"),
-            Ok(Some(plan)) => {
-                let c = plan.config;
-                info!(
-                    "monitor: hand model {:x}, {} expected states, {} pen poses, {}x{} matrices, every {} ticks, policy {}",
-                    plan.model_hash,
-                    plan.expectation.entries().len(),
-                    plan.pen.phases().len(),
-                    c.measure.finger_segments,
-                    c.measure.pen_segments,
-                    c.period_ticks,
-                    c.policy.name()
+        self.plan_id = view.header().plan_id;
+        // Decoded straight into `self.plan` (the plan is ~4.5 KB: no second copy on the stack).
+        self.plan = match decode_plan::<f32>(&view, BUILT_IN_MODELS) {
+            Ok(plan) => plan,
+            Err(e) => {
+                warn!(
+                    "monitor: the plan's monitor sections are unusable ({}); playing unmonitored",
+                    e
                 );
-                let mut n = 0;
-                for f in &plan.fingers {
-                    for j in f.joints() {
-                        if let Some(slot) = self.order.get_mut(n) {
-                            *slot = j.plan_joint;
-                            n += 1;
-                        }
-                    }
-                }
-                self.order_len = n;
-                self.plan = Some(plan);
+                None
             }
-            Err(e) => warn!(
-                "monitor: the plan's monitor sections are unusable ({}); playing unmonitored",
-                e
-            ),
+        };
+        let Some(plan) = self.plan.as_ref() else {
+            info!(
+                "monitor: the plan has no monitor sections (or unusable ones); playing unmonitored"
+            );
+            return;
+        };
+        let c = plan.config;
+        info!(
+            "monitor: hand model {:x}, {} expected states, {} pen poses, {}x{} matrices, every {} ticks, policy {}",
+            plan.model_hash,
+            plan.expectation.entries().len(),
+            plan.pen.phases().len(),
+            c.measure.finger_segments,
+            c.measure.pen_segments,
+            c.period_ticks,
+            c.policy.name()
+        );
+        let mut n = 0;
+        for f in &plan.fingers {
+            for j in f.joints() {
+                if let Some(slot) = self.order.get_mut(n) {
+                    *slot = j.plan_joint;
+                    n += 1;
+                }
+            }
         }
+        self.order_len = n;
     }
 
     /// The configuration, when the plan is monitored.
@@ -248,6 +381,10 @@ impl MonitorSide {
         self.in_flight = None;
         self.stats = MonitorStats::default();
         self.readings = [None; MAX_JOINTS];
+        self.action = PolicyAction::None;
+        self.last_report = None;
+        self.reports_made = 0;
+        self.reports.clear();
         let Some(plan) = self.plan.as_ref() else {
             return;
         };
@@ -325,16 +462,18 @@ impl MonitorSide {
             return;
         };
         self.next = (self.next + 1) % self.order_len;
-        servo.start_pose_read(single_joint(header, joint));
+        servo.start_pose_read(JointIds::single(header, joint));
         self.in_flight = Some(joint);
         self.stats.reads = self.stats.reads.wrapping_add(1);
     }
 
-    /// After the controller's step of controller tick `now`: records the goals, runs the
-    /// monitor when due, carries out the policy, and (while retreating) replaces the goals.
+    /// After the controller's step of controller tick `now` (at `time_ms` since boot):
+    /// records the goals, runs the monitor when due, carries out the policy, reports a
+    /// changed verdict, and (while retreating) replaces the goals.
     pub fn on_tick(
         &mut self,
         now: Tick,
+        time_ms: u32,
         step: &mut Step,
         ctrl: &mut PlanController,
         meter: &impl WorkMeter,
@@ -433,6 +572,37 @@ impl MonitorSide {
             }
             _ => {}
         }
+        let checks = [s.fingers[0].check, s.fingers[1].check, s.fingers[2].check];
+        let (verdict, finger) = ReportVerdict::of_step(&s.verdict, &checks);
+        let report = MonitorReport {
+            seq: self.reports_made,
+            now,
+            time_ms,
+            plan_id: self.plan_id,
+            plan_tick: s.tick,
+            expected: ReportedState::of(s.expected),
+            measured: ReportedState::of_fingers(s.measured),
+            verdict,
+            finger,
+            action: self.action,
+        };
+        if report.is_news_after(self.last_report.as_ref()) {
+            self.reports_made = self.reports_made.wrapping_add(1);
+            self.last_report = Some(report);
+            log_report(&report);
+            if self.reports.push_back(report).is_err() {
+                self.reports_dropped = self.reports_dropped.wrapping_add(1);
+                warn!(
+                    "monitor: report {} not queued ({} dropped so far)",
+                    report.seq, self.reports_dropped
+                );
+            }
+        }
+    }
+
+    /// The next report for the host, oldest first.
+    pub fn take_report(&mut self) -> Option<MonitorReport> {
+        self.reports.pop_front()
     }
 
     /// Carries out `policy` on the first divergence.
@@ -447,7 +617,7 @@ impl MonitorSide {
         match policy {
             DivergencePolicy::ReportOnly => {}
             DivergencePolicy::Hold | DivergencePolicy::Retreat => {
-                stop_player(ctrl, now);
+                let before = ctrl.stop();
                 step.state = PlayState::Stopped;
                 if policy == DivergencePolicy::Retreat {
                     let target = last_good.unwrap_or(0);
@@ -460,8 +630,19 @@ impl MonitorSide {
                         target,
                         done: false,
                     });
+                    self.action = PolicyAction::Retreating {
+                        to_plan_tick: target,
+                    };
                 } else {
-                    info!("monitor: holding at plan tick {}", step.plan_tick);
+                    info!(
+                        "monitor: holding at plan tick {} (controller tick {}, player was {})",
+                        step.plan_tick,
+                        now,
+                        before.map_or("without a plan", play_state_name)
+                    );
+                    self.action = PolicyAction::Held {
+                        plan_tick: step.plan_tick,
+                    };
                 }
             }
         }
@@ -532,33 +713,70 @@ fn retreat_step(r: &mut Retreat, history: &History, step: &mut Step) {
     }
 }
 
-/// The servo of plan joint `joint` alone, as the servo side's pose read takes it: a copy of the
-/// plan's header with that one joint (the servo side reads "the plan's joints").
-fn single_joint(header: &PlanHeader, joint: u8) -> JointIds {
-    let mut one = *header;
-    one.joint_count = 1;
-    if let (Some(first), Some(spec)) = (
-        one.joints.first_mut(),
-        header.joints().get(usize::from(joint)).copied(),
-    ) {
-        *first = spec;
+fn play_state_name(s: PlayState) -> &'static str {
+    match s {
+        PlayState::Idle => "idle",
+        PlayState::Armed => "armed",
+        PlayState::Approaching => "approaching",
+        PlayState::Playing => "playing",
+        PlayState::Paused => "paused",
+        PlayState::Stopped => "stopped",
+        PlayState::Finished => "finished",
+        PlayState::Faulted => "faulted",
+        PlayState::EStopped => "estopped",
     }
-    JointIds::of(&one)
 }
 
-/// Stops the player as a host Stop would (see the module docs).
-fn stop_player(ctrl: &mut PlanController, now: Tick) {
-    let hello = Request {
-        id: MONITOR_REQUEST_ID,
-        msg: HostMsg::Hello(Hello::OURS),
+/// The three tokens of a reported state (`t??` for an unknown thumb, ...).
+fn tokens(state: ReportedState) -> [&'static str; 3] {
+    const UNKNOWN: [&str; 3] = ["t??", "i??", "m??"];
+    let mut out = UNKNOWN;
+    for (slot, finger) in out.iter_mut().zip(Finger::ALL) {
+        if let Some(s) = state.finger(finger) {
+            *slot = finger_token(finger, s);
+        }
+    }
+    out
+}
+
+/// Logs a report as one line (`warn` for divergences and stale servos).
+fn log_report(r: &MonitorReport) {
+    let [et, ei, em] = tokens(r.expected);
+    let [mt, mi, mm] = tokens(r.measured);
+    let finger = r.finger.map_or("-", |f| Finger::from(f).name());
+    let (detail, value) = match r.verdict {
+        ReportVerdict::OnTrack | ReportVerdict::OnTime => ("ticks", 0),
+        ReportVerdict::Early { ticks } | ReportVerdict::Late { ticks } => ("ticks", ticks),
+        ReportVerdict::Diverged { since, .. } => ("since plan tick", since),
+        ReportVerdict::SensorStale { servo, .. } => ("servo", u32::from(servo)),
     };
-    let _ = ctrl.handle(&hello, now, &[]);
-    let stop = Request {
-        id: MONITOR_REQUEST_ID,
-        msg: HostMsg::Stop,
+    let reason = match r.verdict {
+        ReportVerdict::Diverged { reason, .. } => {
+            regrasp_core::monitor::DivergenceKind::from(reason).name()
+        }
+        _ => "-",
     };
-    let _ = ctrl.handle(&stop, now, &[]);
-    let _ = ctrl.handle(&hello, now, &[]);
+    let (action, at) = match r.action {
+        PolicyAction::None => ("none", 0),
+        PolicyAction::Held { plan_tick } => ("held at plan tick", plan_tick),
+        PolicyAction::Retreating { to_plan_tick } => ("retreating to plan tick", to_plan_tick),
+    };
+    if matches!(
+        r.verdict,
+        ReportVerdict::Diverged { .. } | ReportVerdict::SensorStale { .. }
+    ) {
+        warn!(
+            "monitor report {} at plan tick {} (controller tick {}, {} ms): expected {} {} {}, measured {} {} {}; {} {} {} ({} {}); action {} {}",
+            r.seq, r.plan_tick, r.now, r.time_ms, et, ei, em, mt, mi, mm,
+            r.verdict.name(), finger, reason, detail, value, action, at
+        );
+    } else {
+        info!(
+            "monitor report {} at plan tick {} (controller tick {}, {} ms): expected {} {} {}, measured {} {} {}; {} {} {} ({} {}); action {} {}",
+            r.seq, r.plan_tick, r.now, r.time_ms, et, ei, em, mt, mi, mm,
+            r.verdict.name(), finger, reason, detail, value, action, at
+        );
+    }
 }
 
 const _: () = assert!(MAX_PLAN_JOINTS == MAX_JOINTS);

@@ -76,6 +76,18 @@ impl JointIds {
         Self { ids, count }
     }
 
+    /// Plan joint `joint` of `header` alone (its servo id as joint 0), for reading one servo
+    /// with [`ServoSide::start_pose_read`]; empty when the plan has no such joint.
+    pub fn single(header: &PlanHeader, joint: u8) -> Self {
+        let mut ids = [None; MAX_JOINTS];
+        let spec = header.joints().get(usize::from(joint));
+        ids[0] = spec.and_then(|j| ServoId::new(j.servo_id));
+        Self {
+            ids,
+            count: usize::from(ids[0].is_some()),
+        }
+    }
+
     /// Joints.
     pub fn len(&self) -> usize {
         self.count

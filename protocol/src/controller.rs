@@ -108,6 +108,19 @@ impl<const N: usize> Controller<N> {
         self.faults |= bits;
     }
 
+    /// Stops the player where it is, as a host [`HostMsg::Stop`] does (it holds its last
+    /// goals, torque on, and the run ends; a new run needs arm and start), but without a
+    /// request: for the firmware's own policies, e.g. the execution monitor's hold and
+    /// retreat. The session, the retry cache and the fault bits are left as they are, so a
+    /// host request can never be taken for a retry of it and a host that had no session does
+    /// not get one. Returns the player's state before, `None` without a plan.
+    pub fn stop(&mut self) -> Option<PlayState> {
+        let player = self.player.as_mut()?;
+        let before = player.state();
+        player.stop();
+        Some(before)
+    }
+
     /// The committed plan's first keyframe, for firmware that cannot read the servos back
     /// (under QEMU without a simulated bus) and arms as if the hand were there.
     pub fn first_pose(&self) -> Option<[i16; MAX_JOINTS]> {
@@ -305,5 +318,142 @@ fn refusal(e: PlaybackError, state: PlayState) -> Refusal {
         _ => Refusal::WrongState {
             state: state.into(),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::messages::{Chunk, UploadHeader, CHUNK_LEN};
+    use crate::plan::{encode_plan, encoded_plan_len, JointSpec, PlanSpec};
+    use regrasp_core::playback::{Interpolation, JointLimits, Keyframe};
+
+    extern crate std;
+    use std::vec;
+    use std::vec::Vec;
+
+    const N: usize = 4096;
+
+    fn request(id: u16, msg: HostMsg) -> Request {
+        Request { id, msg }
+    }
+
+    fn a_plan() -> Vec<u8> {
+        let joints = [JointSpec {
+            servo_id: 1,
+            limits: JointLimits {
+                min: -1000,
+                max: 1000,
+                max_speed: 5000,
+            },
+        }];
+        let keyframes: Vec<Keyframe> = (0..50)
+            .map(|t| {
+                let mut positions = [0i16; MAX_JOINTS];
+                positions[0] = (t * 10) as i16;
+                Keyframe { tick: t, positions }
+            })
+            .collect();
+        let spec = PlanSpec {
+            plan_id: 7,
+            tick_hz: 100,
+            interpolation: Interpolation::Linear,
+            joints: &joints,
+        };
+        let mut bytes = vec![0u8; encoded_plan_len(&spec, &keyframes, &[])];
+        let n = encode_plan(&spec, &keyframes, &[], &mut bytes).unwrap();
+        bytes.truncate(n);
+        bytes
+    }
+
+    /// A controller with `a_plan` committed, armed at its first pose and started at tick 0,
+    /// after a handshake; returns it and the id of the host's last request.
+    fn playing() -> (Controller<N>, u16) {
+        let mut c = Controller::<N>::new();
+        let plan = a_plan();
+        let mut id = 0;
+        let ok = |c: &mut Controller<N>, msg: HostMsg, id: &mut u16| {
+            *id += 1;
+            let r = c.handle(&request(*id, msg), 0, &[0]);
+            assert!(
+                matches!(r.reply, CtrlMsg::Ack { .. } | CtrlMsg::Hello(_)),
+                "{:?}",
+                r.reply
+            );
+        };
+        ok(&mut c, HostMsg::Hello(Hello::OURS), &mut id);
+        ok(
+            &mut c,
+            HostMsg::BeginUpload(UploadHeader {
+                plan_id: 7,
+                plan_len: plan.len() as u32,
+                plan_crc: crate::frame::crc32(&plan),
+            }),
+            &mut id,
+        );
+        for (index, piece) in plan.chunks(CHUNK_LEN).enumerate() {
+            let chunk = Chunk {
+                index: index as u16,
+                data: heapless::Vec::from_slice(piece).unwrap(),
+            };
+            ok(&mut c, HostMsg::Chunk(chunk), &mut id);
+        }
+        ok(&mut c, HostMsg::Commit { plan_id: 7 }, &mut id);
+        ok(&mut c, HostMsg::Arm, &mut id);
+        ok(&mut c, HostMsg::Start, &mut id);
+        for t in 1..=10 {
+            c.step(t);
+        }
+        assert_eq!(c.state(), PlayerState::Playing);
+        (c, id)
+    }
+
+    #[test]
+    fn stop_holds_the_player_where_it_is_and_leaves_the_session_alone() {
+        let (mut c, last_id) = playing();
+        let before = c.step(11).unwrap();
+        assert_eq!(c.stop(), Some(PlayState::Playing));
+        assert_eq!(c.state(), PlayerState::Stopped);
+        // Held: the goals stay those of the tick it was stopped at, torque on.
+        for t in 12..40 {
+            let s = c.step(t).unwrap();
+            assert_eq!(s.goal, before.goal, "tick {t}");
+            assert_eq!(s.torque, regrasp_core::playback::Torque::On);
+        }
+        // The host's last request is still answered from the cache (not executed again) ...
+        let again = c.handle(&request(last_id, HostMsg::Start), 40, &[]);
+        assert!(
+            matches!(again.reply, CtrlMsg::Ack { id, ack: Ack::Done } if id == last_id),
+            "{:?}",
+            again.reply
+        );
+        // ... and a new request is carried out in the same session, no hello needed.
+        let status = c.handle(&request(last_id + 1, HostMsg::GetStatus), 40, &[]);
+        match status.reply {
+            CtrlMsg::Ack {
+                ack: Ack::Status(s),
+                ..
+            } => assert_eq!(s.state, PlayerState::Stopped),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn stop_without_a_session_does_not_open_one_and_without_a_plan_does_nothing() {
+        let mut c = Controller::<N>::new();
+        assert_eq!(c.stop(), None);
+        let r = c.handle(&request(1, HostMsg::GetStatus), 0, &[]);
+        assert!(matches!(
+            r.reply,
+            CtrlMsg::Refused {
+                reason: Refusal::NoHandshake,
+                ..
+            }
+        ));
+        let (mut c, _) = playing();
+        // A finished or e-stopped run is not revived or changed by a stop.
+        c.handle(&request(900, HostMsg::EStop), 50, &[]);
+        assert_eq!(c.stop(), Some(PlayState::EStopped));
+        assert_eq!(c.state(), PlayerState::EStopped);
     }
 }

@@ -5,7 +5,7 @@
 //! | module | what |
 //! | --- | --- |
 //! | [`frame`] | `COBS(postcard + CRC-32)` framing, max 256 bytes a frame; a streaming accumulator that rejects and counts corrupted frames |
-//! | [`messages`] | host-controller messages, the handshake (protocol version + schema hash) |
+//! | [`messages`] | host-controller messages, the handshake (protocol version + schema hash), the execution monitor's reports |
 //! | [`plan`] | the compact plan format (delta + zigzag varint keyframes) and its allocation-free decoder |
 //! | [`monitor_section`] | the plan's execution-monitor sections (kinematics, pen poses, expected grasp states) and the monitor's fault bits |
 //! | [`store`] | the controller's fixed-capacity, all-or-nothing plan store |
@@ -35,5 +35,7 @@ pub mod upload;
 pub use heapless;
 
 pub use frame::{encode_frame, FeedResult, FrameAccumulator, WireError, MAX_FRAME_LEN};
-pub use messages::{CtrlMsg, Hello, HostMsg, Request, PROTOCOL_VERSION, SCHEMA_HASH};
+pub use messages::{
+    CtrlMsg, Hello, HostMsg, MonitorReport, Request, PROTOCOL_VERSION, SCHEMA_HASH,
+};
 pub use plan::{PlanRejected, PlanView};

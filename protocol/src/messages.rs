@@ -3,7 +3,7 @@
 //!
 //! Every host message is a [`Request`] with an id; the controller answers each with exactly one
 //! [`CtrlMsg::Ack`] or [`CtrlMsg::Refused`] carrying that id (or [`CtrlMsg::Hello`] for a
-//! hello), and may send [`CtrlMsg::Status`] on its own. The link is stop-and-wait (a window of
+//! hello), and may send [`CtrlMsg::Status`] and [`CtrlMsg::Monitor`] on its own. The link is stop-and-wait (a window of
 //! one): the host sends, waits for the answer or a timeout, and on a timeout sends the *same*
 //! request again. The controller remembers its last answer: a request with the id it just
 //! answered is answered again from memory and not executed twice, so a lost answer never
@@ -24,7 +24,9 @@
 
 use crate::frame::{LinkCounters, CRC32};
 use crate::plan::PlanRejected;
+use regrasp_core::monitor::{DivergenceKind, FingerCheck, Timing, Verdict};
 use regrasp_core::playback::PlayState;
+use regrasp_core::taxonomy::{finger_token, Finger, FingerState, GraspState};
 use serde::{Deserialize, Serialize};
 
 /// The protocol's version: bumped when a change breaks peers built before it.
@@ -37,7 +39,7 @@ pub const CHUNK_LEN: usize = 200;
 /// edit this text whenever a message changes (the pinned-encoding test will remind you), and
 /// the hash changes with it, so two builds with different messages refuse each other at the
 /// handshake instead of misreading frames.
-pub const SCHEMA: &str = "regrasp-protocol schema 1
+pub const SCHEMA: &str = "regrasp-protocol schema 2
 frame: cobs(postcard(msg) ++ crc32_iso_hdlc_le(postcard(msg))) ++ 00; max frame 256
 Hello { version: u16, schema: u32 }  FROZEN
 Request { id: u16, msg: HostMsg }  FROZEN
@@ -46,7 +48,7 @@ HostMsg = 0 Hello(Hello) FROZEN | 1 GetStatus | 2 BeginUpload(UploadHeader) | 3 
 UploadHeader { plan_id: u32, plan_len: u32, plan_crc: u32 }
 Chunk { index: u16, data: heapless::Vec<u8, 200> }
 CtrlMsg = 0 Hello(HelloReply) FROZEN | 1 Ack { id: u16, ack: Ack } | 2 Refused { id: u16, reason: Refusal }
-  | 3 Status(Status)
+  | 3 Status(Status) | 4 Monitor(MonitorReport)
 HelloReply { hello: Hello, accepted: bool, plan_capacity: u32, max_joints: u8 }  FROZEN
 Ack = 0 Done | 1 ChunkStored { index: u16, duplicate: bool } | 2 Committed(PlanSummary) | 3 Status(Status)
 PlanSummary { plan_id: u32, plan_len: u32, joints: u8, keyframes: u16, tick_hz: u16, last_tick: u32 }
@@ -67,6 +69,14 @@ Faults(u16)
 Status { state: PlayerState, plan_id: Option<u32>, keyframe: u16, plan_tick: u32, faults: Faults,
   link: LinkCounters, next_chunk: Option<u16> }
 LinkCounters { frames_ok: u32, overfull: u32, cobs: u32, too_short: u32, bad_crc: u32, decode: u32 }
+MonitorReport { seq: u16, now: u32, time_ms: u32, plan_id: u32, plan_tick: u32, expected: ReportedState,
+  measured: ReportedState, verdict: ReportVerdict, finger: Option<ReportFinger>, action: PolicyAction }
+ReportedState { bits: u8, known: u8 }
+ReportVerdict = 0 OnTrack | 1 OnTime | 2 Early { ticks: u32 } | 3 Late { ticks: u32 }
+  | 4 Diverged { reason: DivergenceReason, since: u32 } | 5 SensorStale { servo: u8, age: u32 }
+DivergenceReason = 0 ContactLost | 1 ContactGained | 2 SideChanged | 3 TransitionMissed | 4 TransitionEarly
+ReportFinger = 0 Thumb | 1 Index | 2 Middle
+PolicyAction = 0 None | 1 Held { plan_tick: u32 } | 2 Retreating { to_plan_tick: u32 }
 ";
 
 /// CRC-32 of [`SCHEMA`]: equal hashes mean equal message layouts.
@@ -232,7 +242,10 @@ pub enum CtrlMsg {
     },
     /// Sent by the controller on its own (the status stream).
     Status(Status),
-    // Reserved: the execution monitor (issue 6) adds its reports here, after Status.
+    /// Sent by the controller on its own: the execution monitor's verdict changed (see
+    /// [`MonitorReport`]). Not an answer to any request, never retried: a lost one shows as
+    /// a gap in [`MonitorReport::seq`].
+    Monitor(MonitorReport),
 }
 
 /// The controller's answer to a hello.
@@ -434,6 +447,335 @@ pub struct Status {
     pub next_chunk: Option<u16>,
 }
 
+/// The execution monitor's report to the host (issue 6), sent as [`CtrlMsg::Monitor`].
+///
+/// **When.** The controller sends one when the monitor's verdict *changes*, not at every
+/// monitor step: at the run's first monitor step (so the host learns the run is monitored),
+/// whenever the verdict's kind, finger, divergence reason or stale servo differs from the last
+/// report's, and on every expected transition the monitor measures (early, on time or late),
+/// which is followed by an on-track report at the next step that is on track again. Ticks and
+/// ages growing inside one verdict are not news: a divergence is reported once, when it is
+/// confirmed, with the tick it was first seen (`since`).
+///
+/// **Layout.** Fixed size, no allocation, `Copy`. Postcard encodes it in at most
+/// [`MonitorReport::MAX_ENCODED_LEN`] bytes (varint integers, one-byte tags), a frame of at
+/// most 49 bytes on the wire: 4.3 ms at 115200 baud.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MonitorReport {
+    /// Report number in this run (0 at the run's first report, wrapping): a gap is a report
+    /// lost on the link (unsolicited messages are not retried).
+    pub seq: u16,
+    /// Controller tick of the monitor step (the firmware's own clock at the plan's rate,
+    /// counted from boot; the clock the monitor ages readings with).
+    pub now: u32,
+    /// Milliseconds since the controller started, at the step.
+    pub time_ms: u32,
+    /// The plan's id.
+    pub plan_id: u32,
+    /// Plan tick of the step (what the expectation is indexed with).
+    pub plan_tick: u32,
+    /// The plan's nominal grasp state at `plan_tick` (all three fingers known).
+    pub expected: ReportedState,
+    /// The measured grasp state after the step (a finger not measured yet is unknown).
+    pub measured: ReportedState,
+    /// The verdict.
+    pub verdict: ReportVerdict,
+    /// The finger the verdict is about (`None` for on track).
+    pub finger: Option<ReportFinger>,
+    /// What the controller's divergence policy did about it.
+    pub action: PolicyAction,
+}
+
+impl MonitorReport {
+    /// The longest postcard encoding of a report (all integers at their largest), without the
+    /// [`CtrlMsg`] tag: seq 3 + four u32 5 each + two states 2 each + verdict 7 + finger 2 +
+    /// action 6.
+    pub const MAX_ENCODED_LEN: usize = 3 + 4 * 5 + 2 * 2 + 7 + 2 + 6;
+
+    /// Whether this report says something the one before it (`previous`, `None` at the
+    /// run's first step) did not: another verdict kind, finger, divergence reason or stale
+    /// servo, or a measured transition. The firmware reports a step only then.
+    pub fn is_news_after(&self, previous: Option<&MonitorReport>) -> bool {
+        let Some(p) = previous else {
+            return true;
+        };
+        if self.verdict.is_transition() {
+            return true;
+        }
+        self.verdict.key() != p.verdict.key() || self.finger != p.finger
+    }
+
+    /// Whether the report is a confirmed divergence.
+    pub fn is_divergence(&self) -> bool {
+        matches!(self.verdict, ReportVerdict::Diverged { .. })
+    }
+}
+
+/// A grasp state on the wire, with fingers that may be unknown: [`GraspState`] bits (finger
+/// `f` in bits `2f` (sign, 1 = minus) and `2f + 1` (type, 1 = span)) and a mask of the known
+/// fingers (bit `f`). Unknown fingers' bits are zero.
+///
+/// [`GraspState`]: regrasp_core::taxonomy::GraspState
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ReportedState {
+    /// [`GraspState`] bits of the known fingers.
+    pub bits: u8,
+    /// Bit `f` set: finger `f` (thumb 0, index 1, middle 2) is known.
+    pub known: u8,
+}
+
+impl ReportedState {
+    /// Nothing known.
+    pub const UNKNOWN: ReportedState = ReportedState { bits: 0, known: 0 };
+
+    /// A whole grasp state.
+    pub const fn of(state: GraspState) -> Self {
+        Self {
+            bits: state.bits(),
+            known: 0b111,
+        }
+    }
+
+    /// Finger states in notation order (t, i, m), each possibly unknown.
+    pub fn of_fingers(fingers: [Option<FingerState>; 3]) -> Self {
+        let mut out = Self::UNKNOWN;
+        for (f, state) in fingers.iter().enumerate() {
+            if let Some(s) = state {
+                out.bits |= s.bits() << (2 * f);
+                out.known |= 1 << f;
+            }
+        }
+        out
+    }
+
+    /// One finger's state, if known.
+    pub fn finger(self, finger: Finger) -> Option<FingerState> {
+        let f = finger.index();
+        (self.known & (1 << f) != 0).then(|| FingerState::from_bits(self.bits >> (2 * f)))
+    }
+
+    /// The grasp state, when all three fingers are known.
+    pub fn state(self) -> Option<GraspState> {
+        match Finger::ALL.map(|f| self.finger(f)) {
+            [Some(t), Some(i), Some(m)] => Some(GraspState::new(t, i, m)),
+            _ => None,
+        }
+    }
+}
+
+impl core::fmt::Display for ReportedState {
+    /// SPEC notation, `t+p i-s m-p`; an unknown finger is its letter and `??` (`t+p i?? m-p`).
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        for (k, finger) in Finger::ALL.into_iter().enumerate() {
+            if k > 0 {
+                f.write_str(" ")?;
+            }
+            match self.finger(finger) {
+                Some(s) => f.write_str(finger_token(finger, s))?,
+                None => write!(f, "{}??", finger.letter())?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The monitor's verdict in a [`MonitorReport`] (core: [`Verdict`], plus the on-time
+/// transitions the core counts as on track).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ReportVerdict {
+    /// Every evaluated finger is as expected, or inside an open transition window.
+    OnTrack,
+    /// The report's finger made an expected transition at its nominal tick.
+    OnTime,
+    /// The report's finger made an expected transition this many ticks before its nominal
+    /// tick (within the window).
+    Early {
+        /// Ticks early.
+        ticks: u32,
+    },
+    /// ... this many ticks after its nominal tick (within the window).
+    Late {
+        /// Ticks late.
+        ticks: u32,
+    },
+    /// The report's finger diverged from the plan (confirmed).
+    Diverged {
+        /// What is wrong.
+        reason: DivergenceReason,
+        /// Plan tick of the first unaccepted evaluation (the report's `plan_tick` is the
+        /// confirmation's).
+        since: u32,
+    },
+    /// A servo of the report's finger has no fresh reading: the finger is not evaluated (a
+    /// silent servo is never taken for a grasp change).
+    SensorStale {
+        /// The servo's bus id.
+        servo: u8,
+        /// Age of its last reading (controller ticks).
+        age: u32,
+    },
+}
+
+impl ReportVerdict {
+    /// The verdict of a monitor step and the finger it concerns: the core's verdict, except
+    /// that an on-track step in which a finger made an expected transition (`checks`, t, i,
+    /// m) reports that transition (the first such finger in t, i, m order, should two make
+    /// theirs in one step).
+    pub fn of_step(verdict: &Verdict, checks: &[FingerCheck; 3]) -> (Self, Option<ReportFinger>) {
+        match *verdict {
+            Verdict::OnTrack => {
+                for (finger, check) in Finger::ALL.into_iter().zip(checks) {
+                    if let FingerCheck::Transition(timing) = check {
+                        let v = match *timing {
+                            Timing::Early(ticks) => Self::Early { ticks },
+                            Timing::OnTime => Self::OnTime,
+                            Timing::Late(ticks) => Self::Late { ticks },
+                        };
+                        return (v, Some(finger.into()));
+                    }
+                }
+                (Self::OnTrack, None)
+            }
+            Verdict::Early { finger, ticks } => (Self::Early { ticks }, Some(finger.into())),
+            Verdict::Late { finger, ticks } => (Self::Late { ticks }, Some(finger.into())),
+            Verdict::SensorStale { finger, servo, age } => {
+                (Self::SensorStale { servo, age }, Some(finger.into()))
+            }
+            Verdict::Diverged(d) => (
+                Self::Diverged {
+                    reason: d.kind.into(),
+                    since: d.since,
+                },
+                Some(d.finger.into()),
+            ),
+        }
+    }
+
+    /// A measured transition (early, on time or late).
+    pub fn is_transition(&self) -> bool {
+        matches!(self, Self::OnTime | Self::Early { .. } | Self::Late { .. })
+    }
+
+    /// What identifies the verdict, without its growing counts.
+    fn key(&self) -> (u8, u8) {
+        match *self {
+            Self::OnTrack => (0, 0),
+            Self::OnTime => (1, 0),
+            Self::Early { .. } => (2, 0),
+            Self::Late { .. } => (3, 0),
+            Self::Diverged { reason, .. } => (4, reason as u8),
+            Self::SensorStale { servo, .. } => (5, servo),
+        }
+    }
+
+    /// A short name: `on_track`, `on_time`, `early`, `late`, `diverged`, `sensor_stale`.
+    pub const fn name(&self) -> &'static str {
+        match self {
+            Self::OnTrack => "on_track",
+            Self::OnTime => "on_time",
+            Self::Early { .. } => "early",
+            Self::Late { .. } => "late",
+            Self::Diverged { .. } => "diverged",
+            Self::SensorStale { .. } => "sensor_stale",
+        }
+    }
+}
+
+/// Why a finger diverged (core: [`DivergenceKind`], same order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum DivergenceReason {
+    /// Contact expected, none measured.
+    ContactLost = 0,
+    /// No contact expected, contact measured.
+    ContactGained = 1,
+    /// Same type as expected, on the other side of the pen.
+    SideChanged = 2,
+    /// Still in the state before an expected transition that was due (a stall).
+    TransitionMissed = 3,
+    /// Already in the state after the next expected transition.
+    TransitionEarly = 4,
+}
+
+impl From<DivergenceKind> for DivergenceReason {
+    fn from(k: DivergenceKind) -> Self {
+        match k {
+            DivergenceKind::ContactLost => Self::ContactLost,
+            DivergenceKind::ContactGained => Self::ContactGained,
+            DivergenceKind::SideChanged => Self::SideChanged,
+            DivergenceKind::TransitionMissed => Self::TransitionMissed,
+            DivergenceKind::TransitionEarly => Self::TransitionEarly,
+        }
+    }
+}
+
+impl From<DivergenceReason> for DivergenceKind {
+    fn from(r: DivergenceReason) -> Self {
+        match r {
+            DivergenceReason::ContactLost => Self::ContactLost,
+            DivergenceReason::ContactGained => Self::ContactGained,
+            DivergenceReason::SideChanged => Self::SideChanged,
+            DivergenceReason::TransitionMissed => Self::TransitionMissed,
+            DivergenceReason::TransitionEarly => Self::TransitionEarly,
+        }
+    }
+}
+
+/// A finger on the wire (core: [`Finger`], same order).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ReportFinger {
+    /// Thumb.
+    Thumb,
+    /// Index finger.
+    Index,
+    /// Middle finger.
+    Middle,
+}
+
+impl From<Finger> for ReportFinger {
+    fn from(f: Finger) -> Self {
+        match f {
+            Finger::Thumb => Self::Thumb,
+            Finger::Index => Self::Index,
+            Finger::Middle => Self::Middle,
+        }
+    }
+}
+
+impl From<ReportFinger> for Finger {
+    fn from(f: ReportFinger) -> Self {
+        match f {
+            ReportFinger::Thumb => Self::Thumb,
+            ReportFinger::Index => Self::Index,
+            ReportFinger::Middle => Self::Middle,
+        }
+    }
+}
+
+/// What the divergence policy did, as of a [`MonitorReport`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum PolicyAction {
+    /// Nothing (on track, report-only policy, or a stale servo).
+    None,
+    /// The player was stopped and holds its pose (torque on) at this plan tick.
+    Held {
+        /// Where it holds.
+        plan_tick: u32,
+    },
+    /// The player was stopped and the hand retraces its goals back to this plan tick (the
+    /// last at which the grasp was as planned), then holds.
+    Retreating {
+        /// The retreat's target.
+        to_plan_tick: u32,
+    },
+}
+
 #[cfg(feature = "use-std")]
 mod std_errors {
     impl std::error::Error for super::HandshakeError {}
@@ -442,4 +784,239 @@ mod std_errors {
     impl std::error::Error for crate::plan::PlanEncodeError {}
     impl std::error::Error for crate::frame::WireError {}
     impl std::error::Error for crate::frame::EncodeError {}
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use proptest::prelude::*;
+    use regrasp_core::monitor::Divergence;
+    use std::string::ToString;
+
+    fn arb_verdict() -> impl Strategy<Value = ReportVerdict> {
+        prop_oneof![
+            Just(ReportVerdict::OnTrack),
+            Just(ReportVerdict::OnTime),
+            any::<u32>().prop_map(|ticks| ReportVerdict::Early { ticks }),
+            any::<u32>().prop_map(|ticks| ReportVerdict::Late { ticks }),
+            (0u8..5, any::<u32>()).prop_map(|(r, since)| ReportVerdict::Diverged {
+                reason: DivergenceKind::from_u8(r).unwrap().into(),
+                since
+            }),
+            (any::<u8>(), any::<u32>())
+                .prop_map(|(servo, age)| ReportVerdict::SensorStale { servo, age }),
+        ]
+    }
+
+    fn arb_finger() -> impl Strategy<Value = Option<ReportFinger>> {
+        prop_oneof![
+            Just(None),
+            (0usize..3).prop_map(|f| Some(Finger::from_index(f).unwrap().into())),
+        ]
+    }
+
+    fn arb_action() -> impl Strategy<Value = PolicyAction> {
+        prop_oneof![
+            Just(PolicyAction::None),
+            any::<u32>().prop_map(|plan_tick| PolicyAction::Held { plan_tick }),
+            any::<u32>().prop_map(|to_plan_tick| PolicyAction::Retreating { to_plan_tick }),
+        ]
+    }
+
+    prop_compose! {
+        fn arb_report()(
+            seq in any::<u16>(), now in any::<u32>(), time_ms in any::<u32>(),
+            plan_id in any::<u32>(), plan_tick in any::<u32>(),
+            expected in (any::<u8>(), any::<u8>()), measured in (any::<u8>(), any::<u8>()),
+            verdict in arb_verdict(), finger in arb_finger(), action in arb_action(),
+        ) -> MonitorReport {
+            MonitorReport {
+                seq, now, time_ms, plan_id, plan_tick,
+                expected: ReportedState { bits: expected.0, known: expected.1 },
+                measured: ReportedState { bits: measured.0, known: measured.1 },
+                verdict, finger, action,
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn monitor_reports_round_trip_through_postcard_within_the_stated_length(r in arb_report()) {
+            let msg = CtrlMsg::Monitor(r);
+            let mut buf = [0u8; 128];
+            let bytes = postcard::to_slice(&msg, &mut buf).unwrap();
+            prop_assert!(bytes.len() <= 1 + MonitorReport::MAX_ENCODED_LEN);
+            let back: CtrlMsg = postcard::from_bytes(bytes).unwrap();
+            prop_assert_eq!(back, msg);
+        }
+
+        #[test]
+        fn reported_states_keep_exactly_the_known_fingers(
+            states in proptest::array::uniform3(proptest::option::of(0u8..4))
+        ) {
+            let fingers = states.map(|s| s.map(FingerState::from_bits));
+            let r = ReportedState::of_fingers(fingers);
+            for f in Finger::ALL {
+                prop_assert_eq!(r.finger(f), fingers[f.index()]);
+            }
+            prop_assert_eq!(r.state().is_some(), fingers.iter().all(Option::is_some));
+        }
+    }
+
+    #[test]
+    fn the_largest_report_takes_exactly_the_stated_length() {
+        let r = MonitorReport {
+            seq: u16::MAX,
+            now: u32::MAX,
+            time_ms: u32::MAX,
+            plan_id: u32::MAX,
+            plan_tick: u32::MAX,
+            expected: ReportedState { bits: 63, known: 7 },
+            measured: ReportedState { bits: 63, known: 7 },
+            verdict: ReportVerdict::Diverged {
+                reason: DivergenceReason::TransitionEarly,
+                since: u32::MAX,
+            },
+            finger: Some(ReportFinger::Middle),
+            action: PolicyAction::Retreating {
+                to_plan_tick: u32::MAX,
+            },
+        };
+        let mut buf = [0u8; 128];
+        let n = postcard::to_slice(&r, &mut buf).unwrap().len();
+        assert_eq!(n, MonitorReport::MAX_ENCODED_LEN);
+        let mut frame = [0u8; crate::frame::MAX_FRAME_LEN];
+        let framed = crate::frame::encode_frame(&CtrlMsg::Monitor(r), &mut frame).unwrap();
+        // tag + report + CRC-32, COBS (one overhead byte under 254), the zero.
+        assert_eq!(framed, 1 + n + 4 + 1 + 1);
+        assert_eq!(framed, 49);
+    }
+
+    #[test]
+    fn reported_states_print_in_spec_notation_with_unknown_fingers_marked() {
+        let s: GraspState = "t+p i-s m-p".parse().unwrap();
+        assert_eq!(ReportedState::of(s).to_string(), "t+p i-s m-p");
+        assert_eq!(ReportedState::of(s).state(), Some(s));
+        let partial = ReportedState::of_fingers([
+            Some(s.finger(Finger::Thumb)),
+            None,
+            Some(s.finger(Finger::Middle)),
+        ]);
+        assert_eq!(partial.to_string(), "t+p i?? m-p");
+        assert_eq!(partial.state(), None);
+        assert_eq!(ReportedState::UNKNOWN.to_string(), "t?? i?? m??");
+    }
+
+    fn report(verdict: ReportVerdict, finger: Option<ReportFinger>) -> MonitorReport {
+        MonitorReport {
+            seq: 0,
+            now: 0,
+            time_ms: 0,
+            plan_id: 1,
+            plan_tick: 0,
+            expected: ReportedState::UNKNOWN,
+            measured: ReportedState::UNKNOWN,
+            verdict,
+            finger,
+            action: PolicyAction::None,
+        }
+    }
+
+    #[test]
+    fn a_report_is_news_only_when_the_verdict_changes_or_a_transition_was_measured() {
+        let on = report(ReportVerdict::OnTrack, None);
+        assert!(on.is_news_after(None), "the first step is always reported");
+        assert!(!on.is_news_after(Some(&on)));
+        let late = report(ReportVerdict::Late { ticks: 4 }, Some(ReportFinger::Index));
+        assert!(late.is_news_after(Some(&on)));
+        assert!(late.is_news_after(Some(&late)), "each transition is news");
+        assert!(on.is_news_after(Some(&late)), "back on track is news");
+        let stale = |servo, age| {
+            report(
+                ReportVerdict::SensorStale { servo, age },
+                Some(ReportFinger::Index),
+            )
+        };
+        assert!(
+            !stale(6, 40).is_news_after(Some(&stale(6, 16))),
+            "an ageing reading is not"
+        );
+        assert!(
+            stale(7, 16).is_news_after(Some(&stale(6, 40))),
+            "another servo is"
+        );
+        let diverged = |reason, since| {
+            report(
+                ReportVerdict::Diverged { reason, since },
+                Some(ReportFinger::Index),
+            )
+        };
+        let d = diverged(DivergenceReason::TransitionMissed, 100);
+        assert!(d.is_news_after(Some(&on)));
+        assert!(!diverged(DivergenceReason::TransitionMissed, 100).is_news_after(Some(&d)));
+        assert!(diverged(DivergenceReason::ContactLost, 100).is_news_after(Some(&d)));
+        let other_finger = MonitorReport {
+            finger: Some(ReportFinger::Thumb),
+            ..d
+        };
+        assert!(other_finger.is_news_after(Some(&d)));
+    }
+
+    #[test]
+    fn step_verdicts_map_to_report_verdicts_with_their_finger() {
+        let none = [FingerCheck::NotEvaluated; 3];
+        assert_eq!(
+            ReportVerdict::of_step(&Verdict::OnTrack, &none),
+            (ReportVerdict::OnTrack, None)
+        );
+        let on_time = [
+            FingerCheck::Match,
+            FingerCheck::Transition(Timing::OnTime),
+            FingerCheck::Match,
+        ];
+        assert_eq!(
+            ReportVerdict::of_step(&Verdict::OnTrack, &on_time),
+            (ReportVerdict::OnTime, Some(ReportFinger::Index))
+        );
+        let s: GraspState = "t+p i+p m-p".parse().unwrap();
+        let d = Divergence {
+            finger: Finger::Index,
+            kind: DivergenceKind::TransitionMissed,
+            expected: s,
+            measured_finger: FingerState::from_bits(2),
+            measured: None,
+            since: 170,
+            tick: 176,
+        };
+        assert_eq!(
+            ReportVerdict::of_step(&Verdict::Diverged(d), &none),
+            (
+                ReportVerdict::Diverged {
+                    reason: DivergenceReason::TransitionMissed,
+                    since: 170
+                },
+                Some(ReportFinger::Index)
+            )
+        );
+        for k in 0..5 {
+            let kind = DivergenceKind::from_u8(k).unwrap();
+            assert_eq!(DivergenceKind::from(DivergenceReason::from(kind)), kind);
+            assert_eq!(DivergenceReason::from(kind) as u8, k);
+        }
+        assert_eq!(
+            ReportVerdict::of_step(
+                &Verdict::SensorStale {
+                    finger: Finger::Middle,
+                    servo: 9,
+                    age: 16
+                },
+                &none
+            ),
+            (
+                ReportVerdict::SensorStale { servo: 9, age: 16 },
+                Some(ReportFinger::Middle)
+            )
+        );
+    }
 }

@@ -130,6 +130,26 @@ fn every_reply() -> Vec<CtrlMsg> {
             ack: Ack::Status(status(u32::MAX)),
         },
         CtrlMsg::Status(status(u32::MAX)),
+        CtrlMsg::Monitor(MonitorReport {
+            seq: u16::MAX,
+            now: u32::MAX,
+            time_ms: u32::MAX,
+            plan_id: u32::MAX,
+            plan_tick: u32::MAX,
+            expected: ReportedState { bits: 63, known: 7 },
+            measured: ReportedState {
+                bits: 0x15,
+                known: 5,
+            },
+            verdict: ReportVerdict::Diverged {
+                reason: DivergenceReason::TransitionMissed,
+                since: u32::MAX,
+            },
+            finger: Some(ReportFinger::Middle),
+            action: PolicyAction::Retreating {
+                to_plan_tick: u32::MAX,
+            },
+        }),
     ];
     out.extend(refusals.into_iter().map(|reason| CtrlMsg::Refused {
         id: u16::MAX,
@@ -358,8 +378,8 @@ fn a_hello_from_a_future_build_still_decodes_and_is_refused_by_version() {
 /// The postcard bytes of a canonical instance of every message, and the schema hash they were
 /// pinned with. If a message's layout changes, update [`SCHEMA`] (and, if old peers break,
 /// [`PROTOCOL_VERSION`]) *and then* these two numbers.
-const PINNED_SCHEMA_HASH: u32 = 0x91DB_E9D2;
-const PINNED_ENCODINGS_CRC: u32 = 0x5136_5C0D;
+const PINNED_SCHEMA_HASH: u32 = 0x9770_7E50;
+const PINNED_ENCODINGS_CRC: u32 = 0x6890_F578;
 
 #[test]
 fn canonical_encodings_are_pinned() {

@@ -8,6 +8,7 @@
 //! | [`report`] | parsing the report lines the images print over semihosting |
 //! | [`compare`] | judging the target's test-vector results against the host's |
 //! | [`servo_sim`] | a simulated RS30x servo bus (lagging servos, injected faults), also behind QEMU's USART2 |
+//! | [`monitor_rig`] | the execution monitor's QEMU rig: firmware, simulated bus, the monitored plan, the `regrasp` binary |
 //!
 //! The QEMU tests: `cargo test -p regrasp-tests` runs them all (`qemu_vectors`, the core's test
 //! vectors on the emulated Cortex-M4F; `qemu_firmware`, the firmware boots and keeps time).
@@ -15,6 +16,7 @@
 //! without them they fail, unless `REGRASP_SKIP_QEMU=1` is set.
 
 pub mod compare;
+pub mod monitor_rig;
 pub mod qemu;
 pub mod report;
 pub mod servo_bus;

@@ -41,6 +41,72 @@ pub enum ServoFault {
     CorruptEvery(u32),
 }
 
+/// What moves the simulated servos on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum BusClock {
+    /// The host's wall clock (QEMU without `-icount` runs the firmware in real time).
+    #[default]
+    Wall,
+    /// The controller's own clock, as the bus shows it: every goal packet first moves the
+    /// servos on by the previous packet's goal time (the controller sends goals exactly
+    /// that often), then sets the new goals. Servo motion is then a function of the goal
+    /// sequence alone, i.e. of the firmware's ticks, whatever the host's load or QEMU's
+    /// speed; positions read between two goal packets are those at the last one (a
+    /// sample-and-hold of up to one goal period, 20 ms with a monitor).
+    GoalPackets,
+}
+
+/// Faults injected at a point of the goal sequence: checked on every goal packet, so they land
+/// at the same point of the plan in every run, whatever the host's timing.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalTrigger {
+    /// The servo whose goal is watched.
+    pub servo: u8,
+    /// Armed once its goal is at or below this (`None`: armed from the start).
+    pub low: Option<f64>,
+    /// Fires when armed and its goal is at or above this ...
+    pub at_or_above: Option<f64>,
+    /// ... or at or below this.
+    pub at_or_below: Option<f64>,
+    /// The faults then injected.
+    pub faults: Vec<(u8, ServoFault)>,
+    armed: bool,
+}
+
+impl GoalTrigger {
+    /// When `servo`'s goal first comes back up to `rise_to` after having been at or below
+    /// `low` (e.g. a finger stalling on its way back to the pen).
+    pub fn comes_back_up(servo: u8, low: f64, rise_to: f64, faults: Vec<(u8, ServoFault)>) -> Self {
+        Self {
+            servo,
+            low: Some(low),
+            at_or_above: Some(rise_to),
+            at_or_below: None,
+            faults,
+            armed: false,
+        }
+    }
+
+    /// When `servo`'s goal first goes down to `below` (e.g. a finger starting to lift off).
+    pub fn goes_down_to(servo: u8, below: f64, faults: Vec<(u8, ServoFault)>) -> Self {
+        Self {
+            servo,
+            low: None,
+            at_or_above: None,
+            at_or_below: Some(below),
+            faults,
+            armed: true,
+        }
+    }
+
+    fn fires(&mut self, goal: f64) -> bool {
+        self.armed |= self.low.is_some_and(|low| goal <= low);
+        self.armed
+            && (self.at_or_above.is_some_and(|x| goal >= x)
+                || self.at_or_below.is_some_and(|x| goal <= x))
+    }
+}
+
 /// One servo.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimServo {
@@ -85,6 +151,14 @@ pub struct SimBus {
     stats: BusStats,
     /// Replies of servos with a `CorruptEvery` fault so far.
     replies_of_corrupt: u32,
+    clock: BusClock,
+    /// Goal time of the last goal packet (s), what the next one moves the servos on by.
+    goal_period_s: f64,
+    /// Seconds the servos were moved on so far.
+    elapsed_s: f64,
+    trigger: Option<GoalTrigger>,
+    /// Goal packets seen when the trigger fired.
+    triggered_at: Option<u32>,
 }
 
 impl SimBus {
@@ -111,6 +185,55 @@ impl SimBus {
             out: Vec::new(),
             stats: BusStats::default(),
             replies_of_corrupt: 0,
+            clock: BusClock::Wall,
+            goal_period_s: 0.0,
+            elapsed_s: 0.0,
+            trigger: None,
+            triggered_at: None,
+        }
+    }
+
+    /// The same, moved on by `clock`.
+    pub fn with_clock(mut self, clock: BusClock) -> Self {
+        self.clock = clock;
+        self
+    }
+
+    /// The clock.
+    pub fn clock(&self) -> BusClock {
+        self.clock
+    }
+
+    /// Seconds the servos were moved on so far (by either clock).
+    pub fn elapsed_s(&self) -> f64 {
+        self.elapsed_s
+    }
+
+    /// Sets a trigger (replacing any).
+    pub fn set_trigger(&mut self, trigger: GoalTrigger) {
+        self.trigger = Some(trigger);
+        self.triggered_at = None;
+    }
+
+    /// The number of goal packets seen when the trigger fired (`None`: not yet).
+    pub fn triggered_at(&self) -> Option<u32> {
+        self.triggered_at
+    }
+
+    fn check_trigger(&mut self) {
+        let Some(t) = self.trigger.as_mut() else {
+            return;
+        };
+        let Some(goal) = self.servos.get(&t.servo).map(|s| s.goal) else {
+            return;
+        };
+        if t.fires(goal) {
+            let faults = std::mem::take(&mut t.faults);
+            self.trigger = None;
+            self.triggered_at = Some(self.stats.goal_packets);
+            for (id, fault) in faults {
+                self.set_fault(id, fault);
+            }
         }
     }
 
@@ -133,6 +256,7 @@ impl SimBus {
 
     /// Moves every servo with torque on and no stall `dt_s` seconds toward its goal.
     pub fn advance(&mut self, dt_s: f64) {
+        self.elapsed_s += dt_s;
         for s in self.servos.values_mut() {
             if s.torque && s.fault != ServoFault::Stalled {
                 s.position = self.lag.advance(s.position, s.goal, dt_s);
@@ -161,6 +285,12 @@ impl SimBus {
 
     fn execute(&mut self, p: &Command) {
         if p.id == LONG_PACKET_ID {
+            if self.clock == BusClock::GoalPackets && p.address == address::GOAL_POSITION {
+                self.advance(self.goal_period_s);
+                if let Some((_, [_, _, lo, hi, ..])) = p.long_entries().next() {
+                    self.goal_period_s = f64::from(u16::from_le_bytes([*lo, *hi])) * 0.01;
+                }
+            }
             let mut any_goal = false;
             for (id, data) in p.long_entries() {
                 any_goal |= self.write(id, p.address, data);
@@ -190,6 +320,7 @@ impl SimBus {
     fn count_write(&mut self, addr: u8, goal: bool) {
         if addr == address::GOAL_POSITION && goal {
             self.stats.goal_packets += 1;
+            self.check_trigger();
         } else if addr == address::TORQUE_ENABLE {
             self.stats.torque_packets += 1;
         }
@@ -245,8 +376,8 @@ impl SimBus {
 }
 
 /// The simulated bus behind a TCP socket that QEMU's second `-serial` connects to
-/// (`-serial tcp:127.0.0.1:PORT`), run by a thread in real time (QEMU without `-icount` runs
-/// the firmware in real time too).
+/// (`-serial tcp:127.0.0.1:PORT`), served by a thread; the servos move by the bus's
+/// [`BusClock`].
 pub struct SimBusServer {
     bus: Arc<Mutex<SimBus>>,
     stop: Arc<AtomicBool>,
@@ -322,7 +453,9 @@ fn serve(mut stream: TcpStream, bus: &Mutex<SimBus>, stop: &AtomicBool) {
         let out = {
             let mut b = bus.lock().unwrap_or_else(|e| e.into_inner());
             let now = Instant::now();
-            b.advance(now.duration_since(last).as_secs_f64());
+            if b.clock() == BusClock::Wall {
+                b.advance(now.duration_since(last).as_secs_f64());
+            }
             last = now;
             b.feed(&buf[..n]);
             b.take_output()
@@ -448,5 +581,41 @@ mod tests {
         b.feed(&p);
         assert_eq!(b.stats().rejected, 1);
         assert_eq!(b.servo(1).unwrap().goal, 0.0);
+    }
+
+    #[test]
+    fn on_the_goal_packet_clock_servos_move_by_the_goal_times_sent_not_by_wall_time() {
+        let mut b = bus().with_clock(BusClock::GoalPackets);
+        b.feed(&packet(|p| {
+            long_torque(&[id(1), id(2)], TorqueMode::On, p).unwrap()
+        }));
+        // Goal 1000, goal time 2 (20 ms): nothing has moved yet when it arrives.
+        b.feed(&packet(|p| long_goals(&[(id(1), 1000)], 2, p).unwrap()));
+        std::thread::sleep(Duration::from_millis(30));
+        assert_eq!(read(&mut b, 1), Some(0), "wall time moves nothing");
+        // The next packet moves servo 1 on by 20 ms toward 1000 first.
+        b.feed(&packet(|p| long_goals(&[(id(1), 1000)], 2, p).unwrap()));
+        let expected = 1000.0 * (1.0 - (-0.02f64 / 0.05).exp());
+        assert_eq!(read(&mut b, 1), Some(expected.round() as i16));
+        assert!((b.elapsed_s() - 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_goal_trigger_fires_once_when_the_goal_comes_back_up_after_being_low() {
+        let mut b = bus().with_clock(BusClock::GoalPackets);
+        b.set_trigger(GoalTrigger::comes_back_up(
+            1,
+            -100.0,
+            -50.0,
+            vec![(2, ServoFault::Stalled)],
+        ));
+        for (k, goal) in [0i16, -60, -100, -80, -50, -40].into_iter().enumerate() {
+            b.feed(&packet(|p| long_goals(&[(id(1), goal)], 2, p).unwrap()));
+            let fired = b.triggered_at();
+            // Armed at -100 (packet 3), fires at -50 (packet 5), not at -60 on the way down.
+            assert_eq!(fired.is_some(), k >= 4, "packet {}", k + 1);
+        }
+        assert_eq!(b.triggered_at(), Some(5));
+        assert_eq!(b.servo(2).unwrap().fault, ServoFault::Stalled);
     }
 }

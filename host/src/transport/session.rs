@@ -8,6 +8,10 @@
 //! corrupted frame) is skipped. No answer within the timeout: the *same* request (same id) is
 //! sent again, up to the configured attempts; the controller answers a repeated id from memory
 //! without carrying it out twice.
+//!
+//! What the controller sends on its own ([`CtrlMsg::Status`], [`CtrlMsg::Monitor`]) while the
+//! session waits for an answer is not thrown away: it is kept, in order, for
+//! [`Session::next_unsolicited`] (`regrasp push --watch` reads the monitor's reports so).
 
 use super::Transport;
 use regrasp_protocol::frame::{encode_frame, FeedResult, FrameAccumulator, LinkCounters};
@@ -16,8 +20,13 @@ use regrasp_protocol::messages::{
 };
 use regrasp_protocol::upload::{Progress, UploadError, Uploader};
 use regrasp_protocol::MAX_FRAME_LEN;
+use std::collections::VecDeque;
 use std::io;
 use std::time::{Duration, Instant};
+
+/// Unsolicited messages kept while nobody reads them; beyond this the oldest are dropped
+/// (and counted in [`LinkStats::unsolicited_dropped`]). A monitored run sends a few dozen.
+pub const UNSOLICITED_CAPACITY: usize = 4096;
 
 /// How long to wait and how often to try.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -48,8 +57,11 @@ pub struct LinkStats {
     pub bytes_sent: u64,
     /// Bytes received.
     pub bytes_received: u64,
-    /// Frames from the controller that were rejected or not the answer waited for.
+    /// Frames from the controller that were rejected or not the answer waited for (kept
+    /// unsolicited messages are not counted here).
     pub skipped: u64,
+    /// Unsolicited messages dropped because nobody read them (see [`UNSOLICITED_CAPACITY`]).
+    pub unsolicited_dropped: u64,
     /// The host's frame counters (accepted, and rejected by reason).
     pub frames: LinkCounters,
 }
@@ -122,6 +134,12 @@ pub struct Session<T> {
     pending: Vec<u8>,
     next_id: u16,
     stats: LinkStats,
+    unsolicited: VecDeque<CtrlMsg>,
+}
+
+/// Whether the controller sends `msg` on its own (not as an answer).
+pub fn is_unsolicited(msg: &CtrlMsg) -> bool {
+    matches!(msg, CtrlMsg::Status(_) | CtrlMsg::Monitor(_))
 }
 
 impl<T: Transport> Session<T> {
@@ -141,7 +159,40 @@ impl<T: Transport> Session<T> {
             pending: Vec::new(),
             next_id: (seed >> 8) as u16,
             stats: LinkStats::default(),
+            unsolicited: VecDeque::new(),
         }
+    }
+
+    /// Keeps an unsolicited message for [`Session::next_unsolicited`], or counts a skipped
+    /// frame for anything else.
+    fn keep(&mut self, msg: CtrlMsg) {
+        if !is_unsolicited(&msg) {
+            self.stats.skipped += 1;
+            return;
+        }
+        if self.unsolicited.len() >= UNSOLICITED_CAPACITY {
+            self.unsolicited.pop_front();
+            self.stats.unsolicited_dropped += 1;
+        }
+        self.unsolicited.push_back(msg);
+    }
+
+    /// The next message the controller sent on its own ([`CtrlMsg::Status`] or
+    /// [`CtrlMsg::Monitor`]), oldest first: one kept while waiting for an answer, else the
+    /// next to arrive within `timeout` (`None` if none does). Anything else that arrives
+    /// (a late answer to an earlier request) is skipped.
+    pub fn next_unsolicited(&mut self, timeout: Duration) -> Result<Option<CtrlMsg>, SessionError> {
+        if let Some(msg) = self.unsolicited.pop_front() {
+            return Ok(Some(msg));
+        }
+        let deadline = Instant::now() + timeout;
+        while let Some(msg) = self.receive(deadline)? {
+            if is_unsolicited(&msg) {
+                return Ok(Some(msg));
+            }
+            self.stats.skipped += 1;
+        }
+        Ok(None)
     }
 
     /// The transport.
@@ -226,12 +277,12 @@ impl<T: Transport> Session<T> {
                 let answers = match &reply {
                     CtrlMsg::Hello(_) => is_hello,
                     CtrlMsg::Ack { id, .. } | CtrlMsg::Refused { id, .. } => *id == request.id,
-                    CtrlMsg::Status(_) => false,
+                    CtrlMsg::Status(_) | CtrlMsg::Monitor(_) => false,
                 };
                 if answers {
                     return Ok(reply);
                 }
-                self.stats.skipped += 1;
+                self.keep(reply);
             }
         }
         Err(SessionError::NoResponse {
@@ -314,7 +365,7 @@ impl<T: Transport> Session<T> {
             let mut answered = false;
             while let Some(reply) = self.receive(deadline)? {
                 match up.on_reply(&reply).map_err(SessionError::Upload)? {
-                    Progress::Ignored => self.stats.skipped += 1,
+                    Progress::Ignored => self.keep(reply),
                     Progress::Advanced { sent, total } => {
                         progress(sent, total);
                         answered = true;
