@@ -31,6 +31,7 @@ fn demo_recognises_the_ground_truth_and_writes_every_promised_file() {
         "figure16.svg",
         "figure18.svg",
         "joints.svg",
+        "writhe_fit.svg",
         "demo.plan",
         "report.md",
     ] {

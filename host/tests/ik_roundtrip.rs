@@ -62,6 +62,9 @@ fn no_step() -> StepReport {
         iterations: 0,
         residual: 0.0,
         relative_residual: 0.0,
+        target: Vec::new(),
+        achieved: Vec::new(),
+        missed: 0,
     }
 }
 

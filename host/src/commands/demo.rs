@@ -199,7 +199,7 @@ fn append_report(dir: &Path, mapping: &str) -> Result<(), CliError> {
     let mut md = fs::read_to_string(&path).map_err(|e| io_error(&path, e))?;
     let _ = writeln!(
         md,
-        "\n## Mapping onto the robot hand\n\n```\n{mapping}```\n\n![figure 18](figure18.svg)\n\n![joints](joints.svg)"
+        "\n## Mapping onto the robot hand\n\n```\n{mapping}```\n\n![figure 18](figure18.svg)\n\n![joints](joints.svg)\n\n![target versus achieved writhe](writhe_fit.svg)"
     );
     write_file(&path, &md)
 }

@@ -10,8 +10,8 @@ use crate::error::CliError;
 use crate::hand::HandModel;
 use crate::mapping::compile::compile;
 use crate::mapping::refine::{refine, RefineConfig, RefineReport, Rule};
-use crate::mapping::roundtrip::{round_trip, RoundTrip, Verdict};
-use crate::mapping::{map_task, MappingConfig, Trajectory};
+use crate::mapping::roundtrip::{RoundTrip, Verdict};
+use crate::mapping::{MappingConfig, Trajectory};
 use crate::plot;
 use crate::recognize::{recognize, Options, Recognition};
 use std::fmt::Write as _;
@@ -53,7 +53,8 @@ pub struct Args {
     /// Print a JSON summary instead of the readable report.
     #[arg(long)]
     pub json: bool,
-    /// Write figure 18 (refinement) and the joint trajectories with their limits into DIR.
+    /// Write figure 18 (refinement), the joint trajectories with their limits and the target
+    /// versus achieved writhe of every IK solve (writhe_fit.svg) into DIR.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
     /// What the controller's execution monitor does when the grasp diverges from the plan:
@@ -127,6 +128,10 @@ pub struct Planned {
     pub trajectory: Trajectory,
     /// The round trip.
     pub round_trip: RoundTrip,
+    /// Which mapping objective was chosen (`mapping::select`).
+    pub variant: crate::mapping::select::Variant,
+    /// Whether eq. 18 and the clearance guard hold along the whole trajectory.
+    pub safe: bool,
 }
 
 /// Loads `--hand` (or the built-in default).
@@ -151,17 +156,17 @@ pub fn plan_recognition(
 ) -> Result<Planned, CliError> {
     let (refined, refine_report) = refine(&recognition.task, hand, &RefineConfig::default());
     let cfg = MappingConfig::for_hand(hand, refined.finger_segments, refined.pen_segments);
-    let trajectory = map_task(hand, &refined, &cfg)
-        .map_err(|e| CliError::failed(format!("mapping onto {}: {e}", hand.name())))?;
     let rate = recognition.report.rate_hz.clamp(10.0, 240.0);
-    let round_trip = round_trip(hand, &trajectory, &refined, rate, options)
-        .map_err(|e| CliError::failed(format!("round trip: {e}")))?;
+    let selected = crate::mapping::select::map_verified(hand, &refined, &cfg, rate, options)
+        .map_err(|e| CliError::failed(format!("mapping onto {}: {e}", hand.name())))?;
     Ok(Planned {
         recognition,
         refined,
         refine_report,
-        trajectory,
-        round_trip,
+        trajectory: selected.trajectory,
+        round_trip: selected.round_trip,
+        variant: selected.variant,
+        safe: selected.safe,
     })
 }
 
@@ -233,6 +238,16 @@ pub fn summary(planned: &Planned, hand: &HandModel, each_change: bool) -> String
             worst
         );
     }
+    let _ = writeln!(
+        s,
+        "mapping objective: {}; eq. 18 and the clearance guard along the whole trajectory: {}",
+        match planned.variant {
+            crate::mapping::select::Variant::RecognitionGoals =>
+                "writhe target with contact and feature goals",
+            crate::mapping::select::Variant::PaperObjective => "the paper's writhe objective alone",
+        },
+        if planned.safe { "hold" } else { "VIOLATED" }
+    );
     let rt = &planned.round_trip;
     let _ = writeln!(
         s,
@@ -280,7 +295,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     let recognition = recognize(reader, &options)
         .map_err(|e| CliError::input(format!("{}: {e}", args.file.display())))?;
     let planned = plan_recognition(recognition, &hand, &options)?;
-    let same = planned.round_trip.verdict == Verdict::Same;
+    let same = planned.round_trip.verdict == Verdict::Same && planned.safe;
 
     if let Some(dir) = &args.plot {
         write_plots(dir, &planned, &hand)?;
@@ -292,6 +307,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "duration_s": planned.trajectory.duration(),
             "waypoints": planned.trajectory.waypoints.len(),
             "refinement_changes": planned.refine_report.changes,
+            "mapping_objective": planned.variant,
+            "safe": planned.safe,
             "round_trip": {
                 "same": same,
                 "verdict": verdict_text(&planned.round_trip),
@@ -305,9 +322,14 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         println!("{}", summary(&planned, &hand, true));
     }
     if !same && !args.force {
-        return Err(CliError::Verification(format!(
-            "{}; no plan written (use --force to write it anyway)",
+        let why = if planned.safe {
             verdict_text(&planned.round_trip)
+        } else {
+            "a finger passes closer to the pen than its guard distance along the trajectory"
+                .to_string()
+        };
+        return Err(CliError::Verification(format!(
+            "{why}; no plan written (use --force to write it anyway)"
         )));
     }
     let policy = (!args.no_monitor).then(|| args.on_divergence.policy());
@@ -328,7 +350,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Figure 18 and the joint trajectories into `dir`.
+/// Figure 18, the joint trajectories and the target versus achieved writhe into `dir`.
 pub fn write_plots(dir: &Path, planned: &Planned, hand: &HandModel) -> Result<(), CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::failed(format!("{}: {e}", dir.display())))?;
@@ -339,5 +361,20 @@ pub fn write_plots(dir: &Path, planned: &Planned, hand: &HandModel) -> Result<()
     )
     .map_err(CliError::failed)?;
     plot::joint_trajectories(&dir.join("joints.svg"), hand, &planned.trajectory)
-        .map_err(CliError::failed)
+        .map_err(CliError::failed)?;
+    let series = plot::writhe_fit::WritheFitSeries::from_trajectory(
+        &planned.trajectory,
+        planned.refined.finger_segments,
+        planned.refined.pen_segments,
+    )
+    .map_err(CliError::failed)?;
+    // The band the round trip reads the robot's matrices with.
+    let scale = crate::mapping::roundtrip::threshold_scale(hand);
+    plot::writhe_fit::writhe_fit(
+        &dir.join("writhe_fit.svg"),
+        &series,
+        crate::recognize::thresholds::DEFAULT_LOW * scale,
+        crate::recognize::thresholds::DEFAULT_HIGH * scale,
+    )
+    .map_err(CliError::failed)
 }

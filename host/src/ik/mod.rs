@@ -20,7 +20,9 @@ pub mod target;
 pub mod topology;
 
 pub use solve::{
-    solve, IkConfig, IkError, IkIterate, IkOutcome, IkStatus, JacobianMethod, StallReason,
+    finger_feature, solve, solve_with_goals, ContactGoal, FeatureGoal, Goals, IkConfig, IkError, IkIterate, IkOutcome, IkStatus, JacobianMethod, StallReason,
 };
 pub use target::{collision_bounds, synthesise_hand, Synthesis};
-pub use topology::{CentralSteps, Coordinate, HandState, Layout, TopologyError, TopologyModel};
+pub use topology::{
+    CentralSteps, Coordinate, HandState, Layout, StrandPoint, TopologyError, TopologyModel,
+};

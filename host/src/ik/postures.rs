@@ -18,6 +18,7 @@
 
 use regrasp_core::taxonomy::{Finger, Sign};
 
+use super::solve::{finger_feature, FeatureGoal};
 use super::topology::{HandState, TopologyError, TopologyModel};
 use crate::hand::pen::PenPose;
 use crate::hand::{HandModel, SignPattern};
@@ -123,6 +124,9 @@ pub enum Preference<'a> {
     /// The finger's matrix nearest (Euclidean) to this target matrix (`n1 x n2`): the best
     /// start for an IK toward it.
     Target(&'a [f64]),
+    /// As `Target`, among the samples whose contact feature meets the goal only (a start
+    /// recognition reads in the wanted state, see [`super::solve::solve_with_goals`]).
+    TargetMeeting(&'a [f64], FeatureGoal),
 }
 
 /// Searches joint angles for one finger so that its total writhe has sign `sign` against the
@@ -188,11 +192,17 @@ pub fn find_finger_posture_for(
         if clearance_of(model, &s, finger).is_ok_and(|d| d < search.clearance * contact) {
             continue;
         }
+        if let Preference::TargetMeeting(_, goal) = preference {
+            // The feature of this finger's block alone (laid out as the first finger's).
+            if !goal.holds(finger_feature(&block, Finger::Thumb, model.n1(), model.n2())) {
+                continue;
+            }
+        }
         // Without a target, the closest approach within the bound: a start near contact gives
         // the IK a large Jacobian (a far finger's writhe hardly changes with its joints).
         let score = match preference {
             Preference::ClosestApproach => ratio,
-            Preference::Target(t) => -block
+            Preference::Target(t) | Preference::TargetMeeting(t, _) => -block
                 .iter()
                 .zip(t)
                 .map(|(a, b)| (a - b) * (a - b))

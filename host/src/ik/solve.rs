@@ -32,7 +32,9 @@ use nalgebra::DMatrix;
 use regrasp_core::taxonomy::Finger;
 
 use super::qp::{solve_step, QpFailure, StepData};
-use super::topology::{CentralSteps, Coordinate, HandState, TopologyError, TopologyModel};
+use super::topology::{
+    CentralSteps, Coordinate, HandState, StrandPoint, TopologyError, TopologyModel,
+};
 
 /// How `J(r)` is computed each step.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -92,6 +94,11 @@ pub struct IkConfig {
     /// which a robot finger of another thickness cannot match (see docs/decisions.md,
     /// "mapping: round trip"). 0 is the paper's objective (eq. 17) alone.
     pub total_weight: f64,
+    /// Weight of the contact goals ([`ContactGoal`], per metre): the solver adds
+    /// `(contact_weight (d_goal - d_k))^2` per goal to the objective, `d_k` being the goal's
+    /// finger segment's distance from the pen's axis. 0 (the default) is the paper's
+    /// objective; see [`solve_with_contacts`] for why the mapping needs it.
+    pub contact_weight: f64,
     /// How to compute J.
     pub jacobian: JacobianMethod,
     /// Keep every iterate's state in the outcome.
@@ -130,10 +137,78 @@ impl IkConfig {
             collision_margin: 0.05,
             min_distance: None,
             total_weight: 0.0,
+            contact_weight: 0.0,
             jacobian: JacobianMethod::Exact,
             record_iterates: false,
         }
     }
+}
+
+/// A contact the solve should make: a point of a finger's strand at `distance` metres from
+/// the pen's axis (see [`solve_with_contacts`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactGoal {
+    /// Where on the finger.
+    pub point: StrandPoint,
+    /// Wanted distance of that point from the pen's axis, metres.
+    pub distance: f64,
+}
+
+/// What recognition must read from a finger's matrix: its contact feature
+/// (`regrasp_core::feature`, `sigma_f / n1 / |w|`) at most (a peak-wm, in contact) or at least
+/// (a span-wm, apart) this value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FeatureGoal {
+    /// Peak-wm: feature at most this.
+    AtMost(f64),
+    /// Span-wm: feature at least this.
+    AtLeast(f64),
+}
+
+impl FeatureGoal {
+    /// Whether `feature` meets the goal.
+    pub fn holds(self, feature: f64) -> bool {
+        match self {
+            FeatureGoal::AtMost(v) => feature <= v,
+            FeatureGoal::AtLeast(v) => feature >= v,
+        }
+    }
+
+    /// Whether a step from feature `now` to `new` is acceptable: it meets the goal, or it does
+    /// not move away from it (a start that misses its goal may approach it, not retreat).
+    pub fn keeps(self, now: f64, new: f64) -> bool {
+        self.holds(new)
+            || match self {
+                FeatureGoal::AtMost(_) => new <= now,
+                FeatureGoal::AtLeast(_) => new >= now,
+            }
+    }
+}
+
+/// The contact feature of finger `f`'s block of `t` (`n1 x n2` cells per finger); +inf when
+/// the block is missing (no fit, read as apart, as the core does).
+pub fn finger_feature(t: &[f64], finger: Finger, n1: usize, n2: usize) -> f64 {
+    let cells = n1 * n2;
+    let Some(block) = t.get(finger.index() * cells..(finger.index() + 1) * cells) else {
+        return f64::INFINITY;
+    };
+    match regrasp_core::writhe::MatrixView::new(block, n1, n2) {
+        Ok(m) => {
+            regrasp_core::feature::contact_feature(m, &regrasp_core::fit::FitConfig::default())
+                .value
+        }
+        Err(_) => f64::INFINITY,
+    }
+}
+
+/// Goals beside the target matrix (see [`solve_with_goals`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Goals {
+    /// Contact goals, in the objective.
+    pub contacts: Vec<ContactGoal>,
+    /// Per finger (thumb, index, middle), what recognition must read; a constraint of the line
+    /// search once it holds.
+    pub features: [Option<FeatureGoal>; 3],
 }
 
 /// Why the solver stopped without converging.
@@ -214,6 +289,19 @@ pub enum IkError {
     NonFiniteTarget {
         /// Position in `t_d`.
         cell: usize,
+    },
+    /// A contact goal names a segment the model does not have or a distance that is not a
+    /// positive number.
+    #[error("contact goal {goal}: segment {segment} of {n1}, distance {distance} m")]
+    BadContactGoal {
+        /// Position in the goals.
+        goal: usize,
+        /// Its segment.
+        segment: usize,
+        /// Segments per finger.
+        n1: usize,
+        /// Its distance.
+        distance: f64,
     },
     /// The initial state is outside a limit.
     #[error("initial {coordinate} = {value:.5} is outside its limits [{lower:.5}, {upper:.5}]")]
@@ -335,7 +423,48 @@ pub fn solve(
     start: &HandState,
     cfg: &IkConfig,
 ) -> Result<IkOutcome, IkError> {
+    solve_with_goals(model, target, &Goals::default(), start, cfg)
+}
+
+/// [`solve`], with contact goals added to the objective (weighted by
+/// [`IkConfig::contact_weight`]; the reported residuals include them) and feature goals kept
+/// by the line search: once a finger's contact feature meets its goal, no step is accepted
+/// that makes it fail again, and before it does, none that moves it further away
+/// ([`FeatureGoal::keeps`]).
+///
+/// Why the feature goals: recognition reads a finger's state from the feature, and the
+/// writhe objective has minima of lower residual where the feature is on the wrong side (a
+/// thumb lying along the pen at contact distance has more writhe, spread over more cells,
+/// than one crossing it: found on rs303, feature 1.4 against a peak threshold of 0.76). The
+/// mapping starts such a finger from a posture that meets its goal and the line search keeps
+/// it there.
+///
+/// Why: a writhe matrix says how a finger winds around the pen, not how far from it it is. A
+/// finger 2 cm from the pen that curls around it has a total writhe like one touching it,
+/// only spread along the finger; on the shipped hands the IK left peak-target fingers 20 to
+/// 25 mm from the pen with a relative residual of 0.7, and recognition (rightly) read them as
+/// apart. A contact is a distance, so the mapping asks for it as one: the finger segment at
+/// the peak's `px` at the guard's contact distance from the pen's axis. The clearance guard
+/// keeps it from going closer. See docs/decisions.md, "mapping: contact goals".
+pub fn solve_with_goals(
+    model: &TopologyModel<'_>,
+    target: &[f64],
+    goals: &Goals,
+    start: &HandState,
+    cfg: &IkConfig,
+) -> Result<IkOutcome, IkError> {
+    let contacts = &goals.contacts[..];
     let dim = model.dimension();
+    for (goal, c) in contacts.iter().enumerate() {
+        if c.point.segment >= model.n1() || !(c.distance.is_finite() && c.distance > 0.0) {
+            return Err(IkError::BadContactGoal {
+                goal,
+                segment: c.point.segment,
+                n1: model.n1(),
+                distance: c.distance,
+            });
+        }
+    }
     if target.len() != dim {
         return Err(IkError::TargetSize {
             expected: dim,
@@ -365,6 +494,22 @@ pub fn solve(
             .flat_map(|f| std::iter::repeat_n(d[f.index()], model.n1()))
             .collect()
     });
+    let contact_w = if cfg.contact_weight.is_finite() && !contacts.is_empty() {
+        cfg.contact_weight
+    } else {
+        0.0
+    };
+    // The contact goals' points, their distances and gradient.
+    let points: Vec<StrandPoint> = if contact_w != 0.0 {
+        contacts.iter().map(|c| c.point).collect()
+    } else {
+        Vec::new()
+    };
+    let goal_distance: Vec<f64> = contacts.iter().map(|c| c.distance).collect();
+    let mut pdist = vec![0.0; points.len()];
+    let mut pdist_trial = vec![0.0; points.len()];
+    let mut pdist_grad = DMatrix::zeros(points.len(), r.len());
+    let with_points = !points.is_empty();
     let rows = 3 * model.n1();
     let mut dist = vec![f64::INFINITY; rows];
     let mut dist_trial = vec![f64::INFINITY; rows];
@@ -376,17 +521,33 @@ pub fn solve(
     if guard.is_some() {
         model.clearance_into(&state, &mut dist)?;
     }
+    if with_points {
+        model.point_distances_into(&state, &points, &mut pdist)?;
+    }
     let cells = model.cells_per_finger();
     let kappa = if cfg.total_weight.is_finite() {
         cfg.total_weight
     } else {
         0.0
     };
-    let residual = |target: &[f64], t: &[f64]| residual_with(target, t, cells, kappa);
+    let residual = |target: &[f64], t: &[f64], pdist: &[f64]| {
+        let base = residual_with(target, t, cells, kappa);
+        let contact: f64 = pdist
+            .iter()
+            .zip(&goal_distance)
+            .map(|(d, goal)| {
+                let e = contact_w * (goal - d);
+                e * e
+            })
+            .sum();
+        (base * base + contact).sqrt()
+    };
     let fingers = dim.checked_div(cells).unwrap_or(0);
-    let mut total_rows = DMatrix::zeros(fingers, r.len());
-    let mut total_err = vec![0.0; fingers];
-    let initial_residual = residual(target, &t);
+    let totals = if kappa != 0.0 { fingers } else { 0 };
+    // Extra least-squares rows: the weighted totals, then the contact goals.
+    let mut objective_rows = DMatrix::zeros(totals + points.len(), r.len());
+    let mut objective_err = vec![0.0; totals + points.len()];
+    let initial_residual = residual(target, &t, &pdist);
     let mut res = initial_residual;
     let mut trace = Vec::new();
     let mut t_trial = vec![0.0; dim];
@@ -399,21 +560,34 @@ pub fn solve(
             .sqrt()
     };
 
+    // The feature goals that hold now; they must keep holding.
+    let (n1, n2) = (model.n1(), model.n2());
+    let feature_goals: Vec<(Finger, FeatureGoal)> = Finger::ALL
+        .into_iter()
+        .filter_map(|f| goals.features[f.index()].map(|g| (f, g)))
+        .collect();
+    let mut features: Vec<f64> = feature_goals
+        .iter()
+        .map(|(f, _)| finger_feature(&t, *f, n1, n2))
+        .collect();
     let mut status = IkStatus::IterationCap;
     let mut iterations = 0;
     while iterations < cfg.max_iterations {
-        match (cfg.jacobian, guard.is_some()) {
-            (JacobianMethod::Exact, false) => model.jacobian(&state, &mut t, &mut jac)?,
-            (JacobianMethod::Exact, true) => model.jacobian_with_clearance(
+        match cfg.jacobian {
+            JacobianMethod::Exact => model.jacobian_with_distances(
                 &state,
                 &mut t,
                 &mut jac,
-                Some((&mut dist, &mut dist_grad)),
+                guard.is_some().then_some((&mut dist[..], &mut dist_grad)),
+                with_points.then_some((&points[..], &mut pdist[..], &mut pdist_grad)),
             )?,
-            (JacobianMethod::Central(h), with_guard) => {
+            JacobianMethod::Central(h) => {
                 model.jacobian_central(&state, h, &mut jac)?;
-                if with_guard {
+                if guard.is_some() {
                     model.clearance_central(&state, h, &mut dist_grad)?;
+                }
+                if with_points {
+                    model.point_distances_central(&state, h, &points, &mut pdist_grad)?;
                 }
             }
         }
@@ -436,17 +610,22 @@ pub fn solve(
         });
         let e: Vec<f64> = target.iter().zip(&t).map(|(a, b)| a - b).collect();
         // The total-writhe rows: kappa times the sum of each finger's rows of J and errors.
-        if kappa != 0.0 {
-            for f in 0..fingers {
-                total_err[f] = kappa
-                    * e.get(f * cells..(f + 1) * cells)
-                        .map_or(0.0, |b| b.iter().sum());
-                for c in 0..n {
-                    total_rows[(f, c)] = kappa
-                        * (f * cells..(f + 1) * cells)
-                            .map(|i| jac[(i, c)])
-                            .sum::<f64>();
-                }
+        for f in 0..totals {
+            objective_err[f] = kappa
+                * e.get(f * cells..(f + 1) * cells)
+                    .map_or(0.0, |b| b.iter().sum());
+            for c in 0..n {
+                objective_rows[(f, c)] = kappa
+                    * (f * cells..(f + 1) * cells)
+                        .map(|i| jac[(i, c)])
+                        .sum::<f64>();
+            }
+        }
+        // The contact rows: the weight times the distance's gradient and error.
+        for (g, (d, goal)) in pdist.iter().zip(&goal_distance).enumerate() {
+            objective_err[totals + g] = contact_w * (goal - d);
+            for c in 0..n {
+                objective_rows[(totals + g, c)] = contact_w * pdist_grad[(g, c)];
             }
         }
         // The true bound: sigma, or a cell's present value where a bad start already exceeds
@@ -482,7 +661,8 @@ pub fn solve(
                 hi: &hi,
                 bound,
                 extra: guard_rows.as_ref().map(|(g, h)| (g, h.as_slice())),
-                objective: (kappa != 0.0).then_some((&total_rows, total_err.as_slice())),
+                objective: (objective_rows.nrows() > 0)
+                    .then_some((&objective_rows, objective_err.as_slice())),
             })
         };
         // A cell between the aimed and the true bound may not be able to retreat within the
@@ -537,8 +717,25 @@ pub fn solve(
                     .zip(g)
                     .all(|((new, old), m)| *new >= m.min(*old));
             }
-            let trial_res = residual(target, &t_trial);
+            if within && with_points {
+                model.point_distances_into(&trial_state, &points, &mut pdist_trial)?;
+            }
+            let mut trial_features = features.clone();
+            if within {
+                for ((f, g), (now, new)) in feature_goals
+                    .iter()
+                    .zip(features.iter().zip(trial_features.iter_mut()))
+                {
+                    *new = finger_feature(&t_trial, *f, n1, n2);
+                    if !g.keeps(*now, *new) {
+                        within = false;
+                        break;
+                    }
+                }
+            }
+            let trial_res = residual(target, &t_trial, &pdist_trial);
             if within && trial_res <= res {
+                features = trial_features;
                 accepted = Some((trial, trial_state, trial_res));
                 break;
             }
@@ -560,6 +757,9 @@ pub fn solve(
         std::mem::swap(&mut t, &mut t_trial);
         if guard.is_some() {
             std::mem::swap(&mut dist, &mut dist_trial);
+        }
+        if with_points {
+            std::mem::swap(&mut pdist, &mut pdist_trial);
         }
         res = trial_res;
         iterations += 1;

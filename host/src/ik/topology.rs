@@ -470,6 +470,27 @@ impl<'h> TopologyModel<'h> {
         Ok(())
     }
 
+    /// The distance of each of `points` from the pen's axis segment in state `s`, into `out`
+    /// (one per point; a point naming a segment the strand does not have gets `+inf`).
+    pub fn point_distances_into(
+        &self,
+        s: &HandState,
+        points: &[StrandPoint],
+        out: &mut [f64],
+    ) -> Result<(), TopologyError> {
+        let (fingers, pen) = self.strands(s)?;
+        let (Some(&tail), Some(&tip)) = (pen.first(), pen.last()) else {
+            return Ok(());
+        };
+        for (p, slot) in points.iter().zip(out.iter_mut()) {
+            *slot = match p.locate(&fingers[p.finger.index()]) {
+                Some(q) => segment_distance(q, q, tail, tip),
+                None => f64::INFINITY,
+            };
+        }
+        Ok(())
+    }
+
     /// [`TopologyModel::jacobian`], and when `clearance` is given also the finger segments'
     /// distances to the pen (as [`TopologyModel::clearance_into`]) and their gradient
     /// (`3 n1 x layout().len()`), exact like J.
@@ -478,7 +499,22 @@ impl<'h> TopologyModel<'h> {
         s: &HandState,
         t_out: &mut [f64],
         j_out: &mut DMatrix<f64>,
+        clearance: Option<(&mut [f64], &mut DMatrix<f64>)>,
+    ) -> Result<(), TopologyError> {
+        self.jacobian_with_distances(s, t_out, j_out, clearance, None)
+    }
+
+    /// [`TopologyModel::jacobian_with_clearance`], and when `points` is given also the
+    /// distances of those strand points from the pen (as
+    /// [`TopologyModel::point_distances_into`]) and their gradient (`points x
+    /// layout().len()`), exact like J.
+    pub fn jacobian_with_distances(
+        &self,
+        s: &HandState,
+        t_out: &mut [f64],
+        j_out: &mut DMatrix<f64>,
         mut clearance: Option<(&mut [f64], &mut DMatrix<f64>)>,
+        mut points: Option<(&[StrandPoint], &mut [f64], &mut DMatrix<f64>)>,
     ) -> Result<(), TopologyError> {
         self.check(s)?;
         self.check_output(t_out.len())?;
@@ -496,6 +532,14 @@ impl<'h> TopologyModel<'h> {
             }
             // Fingers no coordinate moves still need their distances.
             self.clearance_into(s, values)?;
+        }
+        if let Some((list, values, grad)) = points.as_mut() {
+            if grad.nrows() != list.len() || grad.ncols() != k {
+                **grad = DMatrix::zeros(list.len(), k);
+            } else {
+                grad.fill(0.0);
+            }
+            self.point_distances_into(s, list, values)?;
         }
         let poses = self.hand.kinematics().link_poses(&s.angles);
         let pen = self.pen_pose(s);
@@ -616,6 +660,23 @@ impl<'h> TopologyModel<'h> {
                         }
                     }
                 }
+                if let (Some((list, _, grad)), Some(&tail), Some(&tip)) =
+                    (points.as_mut(), pen_pts.first(), pen_pts.last())
+                {
+                    for (row, p) in list.iter().enumerate() {
+                        if p.finger != f {
+                            continue;
+                        }
+                        if let Some(q) = p.locate(&finger_pts) {
+                            let d = segment_distance_at(q, q, tail, tip);
+                            for (c, &col) in chunk.iter().enumerate() {
+                                if let Some(x) = grad.get_mut((row, col)) {
+                                    *x = d.eps[c];
+                                }
+                            }
+                        }
+                    }
+                }
             }
         }
         // t from the matrix kernel, exactly as `writhe_into` gives it.
@@ -666,8 +727,32 @@ impl TopologyModel<'_> {
         h: CentralSteps,
         grad: &mut DMatrix<f64>,
     ) -> Result<(), TopologyError> {
+        self.central(s, h, 3 * self.n1, grad, |m, st, out| m.clearance_into(st, out))
+    }
+
+    /// The gradient of [`TopologyModel::point_distances_into`] by central differences.
+    pub fn point_distances_central(
+        &self,
+        s: &HandState,
+        h: CentralSteps,
+        points: &[StrandPoint],
+        grad: &mut DMatrix<f64>,
+    ) -> Result<(), TopologyError> {
+        self.central(s, h, points.len(), grad, |m, st, out| {
+            m.point_distances_into(st, points, out)
+        })
+    }
+
+    /// Central differences of the `rows` values `eval` computes.
+    fn central(
+        &self,
+        s: &HandState,
+        h: CentralSteps,
+        rows: usize,
+        grad: &mut DMatrix<f64>,
+        eval: impl Fn(&Self, &HandState, &mut [f64]) -> Result<(), TopologyError>,
+    ) -> Result<(), TopologyError> {
         self.check(s)?;
-        let rows = 3 * self.n1;
         *grad = DMatrix::zeros(rows, self.layout.len());
         let r = self.coordinates_of(s);
         let mut plus = vec![0.0; rows];
@@ -683,8 +768,8 @@ impl TopologyModel<'_> {
                 *a += step;
                 *b -= step;
             }
-            self.clearance_into(&self.with_coordinates(s, &rp), &mut plus)?;
-            self.clearance_into(&self.with_coordinates(s, &rm), &mut minus)?;
+            eval(self, &self.with_coordinates(s, &rp), &mut plus)?;
+            eval(self, &self.with_coordinates(s, &rm), &mut minus)?;
             for (row, (p, m)) in plus.iter().zip(&minus).enumerate() {
                 if let Some(x) = grad.get_mut((row, col)) {
                     *x = (p - m) / (2.0 * step);
@@ -692,6 +777,32 @@ impl TopologyModel<'_> {
             }
         }
         Ok(())
+    }
+}
+
+/// A point of a finger's resampled strand: segment `segment` (0 = proximal), `fraction` of
+/// the way along it (clamped to `[0, 1]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StrandPoint {
+    /// The finger.
+    pub finger: Finger,
+    /// Its segment, `0..n1`.
+    pub segment: usize,
+    /// How far along the segment.
+    pub fraction: f64,
+}
+
+impl StrandPoint {
+    /// The point on `strand` (its `n1 + 1` vertices), `None` if it has no such segment.
+    fn locate<F: Real>(&self, strand: &[Vec3<F>]) -> Option<Vec3<F>> {
+        let a = *strand.get(self.segment)?;
+        let b = *strand.get(self.segment + 1)?;
+        let u = if self.fraction.is_finite() {
+            self.fraction.clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
+        Some(a.lerp(b, F::from_f64(u)))
     }
 }
 

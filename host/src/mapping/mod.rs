@@ -7,6 +7,7 @@ pub mod intermediate;
 pub mod join;
 pub mod refine;
 pub mod roundtrip;
+pub mod select;
 pub mod trajectory;
 
 pub use trajectory::{map_task, MappingConfig, MappingError, Trajectory, Waypoint, WaypointKind};

@@ -58,6 +58,13 @@ pub fn threshold_scale(hand: &HandModel) -> f64 {
     }
 }
 
+/// Recognition's default thresholds `(low, high)` calibrated for `hand`'s fingers (module
+/// docs): what the round trip applies with default options.
+pub fn default_robot_thresholds(hand: &HandModel) -> (f64, f64) {
+    let scale = threshold_scale(hand);
+    (DEFAULT_LOW * scale, DEFAULT_HIGH * scale)
+}
+
 /// `options` with thresholds calibrated for `hand`'s fingers (module docs).
 pub fn robot_options(hand: &HandModel, options: &Options) -> Options {
     let mut out = *options;

@@ -49,8 +49,10 @@ use crate::ik::postures::{
 };
 use crate::ik::target::synthesise_finger;
 use crate::ik::{
-    solve, HandState, IkConfig, IkError, IkStatus, Synthesis, TopologyError, TopologyModel,
+    finger_feature, solve_with_goals, ContactGoal, FeatureGoal, Goals, HandState, IkConfig,
+    IkError, IkStatus, StrandPoint, Synthesis, TopologyError, TopologyModel,
 };
+use regrasp_core::params::denormalise;
 use crate::task::{HandParams, TaskModel, WmParams};
 
 /// The weight of each finger's total writhe in the mapping's IK objective
@@ -61,6 +63,23 @@ use crate::task::{HandParams, TaskModel, WmParams};
 /// crossover posture searches fail on both hands (measured, docs/decisions.md "mapping: round
 /// trip").
 pub const MAPPING_TOTAL_WEIGHT: f64 = 0.3;
+
+/// The weight of the contact goals in the mapping's IK objective
+/// ([`IkConfig::contact_weight`], per metre): a peak-target finger 10 mm short of its contact
+/// distance costs as much as a writhe error of 0.3, about a contact's whole total writhe, so
+/// the IK closes the gap before it shapes the matrix (see [`solve_with_contacts`] and
+/// docs/decisions.md, "mapping: contact goals").
+pub const MAPPING_CONTACT_WEIGHT: f64 = 30.0;
+
+/// How far, in segments, a contact goal's point stays from the ends of the strand (see
+/// `goals_for`).
+pub const CONTACT_END_MARGIN: f64 = 0.5;
+
+/// How far inside recognition's thresholds the mapping keeps a finger whose state is fixed:
+/// a peak's feature at most `low / FEATURE_MARGIN`, a span's at least `high * FEATURE_MARGIN`,
+/// so that straight joint-space moves between waypoints and the servos' tracking error do not
+/// carry it over a threshold.
+pub const FEATURE_MARGIN: f64 = 1.1;
 
 /// Settings of the mapping.
 #[derive(Clone, Debug, PartialEq)]
@@ -81,6 +100,12 @@ pub struct MappingConfig {
     pub search: PostureSearch,
     /// The crossover join planner.
     pub join: JoinPlanner,
+    /// Recognition's thresholds `(low, high)` on the contact feature as the round trip applies
+    /// them to this hand (`roundtrip::robot_options`); the mapping keeps fingers whose state
+    /// is fixed on the right side of them ([`FEATURE_MARGIN`]). `None`: no feature goals.
+    pub classes: Option<(f64, f64)>,
+    /// Seconds the last posture is held at the end (0: none).
+    pub settle: f64,
 }
 
 impl MappingConfig {
@@ -90,6 +115,7 @@ impl MappingConfig {
     pub fn for_hand(hand: &HandModel, n1: usize, n2: usize) -> Self {
         let mut ik = IkConfig::for_hand(hand, n1, n2);
         ik.total_weight = MAPPING_TOTAL_WEIGHT;
+        ik.contact_weight = MAPPING_CONTACT_WEIGHT;
         Self {
             synthesis: Synthesis::default(),
             ik,
@@ -99,7 +125,20 @@ impl MappingConfig {
             free_pen_pose: true,
             search: PostureSearch::default(),
             join: JoinPlanner::default(),
+            classes: Some(super::roundtrip::default_robot_thresholds(hand)),
+            settle: 0.3,
         }
+    }
+}
+
+impl MappingConfig {
+    /// This configuration with the paper's objective alone: no contact goals, no feature
+    /// goals (the total-writhe weight and everything else kept). See [`super::select`].
+    pub fn paper_objective(&self) -> Self {
+        let mut cfg = self.clone();
+        cfg.ik.contact_weight = 0.0;
+        cfg.classes = None;
+        cfg
     }
 }
 
@@ -144,6 +183,14 @@ pub struct StepReport {
     pub residual: f64,
     /// `residual / |t_d|` (0 for a zero target).
     pub relative_residual: f64,
+    /// The target `t_d` (thumb, index, middle blocks of `n1 x n2`, row-major), for the plot
+    /// of target versus achieved writhe.
+    pub target: Vec<f64>,
+    /// The achieved `t(r)`, laid out as `target`.
+    pub achieved: Vec<f64>,
+    /// Feature goals (what recognition must read from fingers whose state is fixed here)
+    /// the solution misses.
+    pub missed: usize,
 }
 
 /// How a crossover's two halves were joined.
@@ -281,22 +328,155 @@ fn as_array(p: &HandParams) -> [WmParams; 3] {
     [p.thumb, p.index, p.middle]
 }
 
-/// Runs one IK solve and reports it.
+/// The contact goals of the fingers whose parameters in `params` are a peak-wm and that
+/// `include` admits: the strand point at the peak's `px`, at the clearance guard's distance
+/// plus the IK's margin (the distance the guard's rows aim at, so that goal and guard agree).
+/// None without a guard (no contact distance is known then).
+///
+/// The point is kept [`CONTACT_END_MARGIN`] segments from either end of the strand: a peak
+/// at `px = 1` (the human's thumb, fitted at the tip) asked of the robot's tip *vertex* makes
+/// the fingertip press end-on into the pen, which has almost no writhe (measured on rs303:
+/// tip on the pen, feature 1.2 to 1.9, read as apart). The pen has to cross under the pad.
+fn contact_goals(
+    params: &[WmParams; 3],
+    include: &impl Fn(Finger) -> bool,
+    n1: usize,
+    cfg: &IkConfig,
+) -> Vec<ContactGoal> {
+    let Some(distances) = cfg.min_distance else {
+        return Vec::new();
+    };
+    let last = n1.saturating_sub(1);
+    Finger::ALL
+        .into_iter()
+        .filter(|f| include(*f))
+        .filter_map(|f| match params[f.index()] {
+            WmParams::Peak(p) => {
+                let cell = denormalise(p.px, n1);
+                let cell = if cell.is_finite() { cell } else { n1 as f64 };
+                let cell = cell.clamp(CONTACT_END_MARGIN, n1 as f64 - CONTACT_END_MARGIN);
+                let segment = (cell.floor().max(0.0) as usize).min(last);
+                Some(ContactGoal {
+                    point: StrandPoint {
+                        finger: f,
+                        segment,
+                        fraction: cell - segment as f64,
+                    },
+                    distance: distances[f.index()] * (1.0 + cfg.collision_margin),
+                })
+            }
+            WmParams::Span(_) => None,
+        })
+        .collect()
+}
+
+/// The goals of one solve for the fingers `fixed` admits, whose state is fixed at this
+/// waypoint (the others are on their way between states): contact goals for those of them in
+/// a peak-wm, feature goals (peak or span, [`FEATURE_MARGIN`] inside the thresholds) for all
+/// of them.
+fn goals_for(
+    params: &[WmParams; 3],
+    fixed: impl Fn(Finger) -> bool,
+    n1: usize,
+    cfg: &MappingConfig,
+) -> Goals {
+    let mut features = [None; 3];
+    if let Some((low, high)) = cfg.classes {
+        for f in Finger::ALL.into_iter().filter(|f| fixed(*f)) {
+            features[f.index()] = Some(match params[f.index()] {
+                WmParams::Peak(_) => FeatureGoal::AtMost(low / FEATURE_MARGIN),
+                WmParams::Span(_) => FeatureGoal::AtLeast(high * FEATURE_MARGIN),
+            });
+        }
+    }
+    Goals {
+        contacts: contact_goals(params, &fixed, n1, &cfg.ik),
+        features,
+    }
+}
+
+/// Runs one IK solve and reports it. A finger whose feature goal the solution misses is
+/// restarted from a searched posture that meets it (its matrix nearest the target among
+/// those), and the solve repeated from there; the repeat is kept when it meets more goals.
+/// Only `repair` is restarted (`None`: any finger, for the first posture): a restart is a
+/// jump of the finger's joints, and the straight move to it is checked against the pen only
+/// for a primitive's major finger (by the join planner).
 fn solve_to(
     model: &TopologyModel<'_>,
     target: &[f64],
+    goals: &Goals,
     start: &HandState,
-    cfg: &IkConfig,
+    cfg: &MappingConfig,
     primitive: Option<usize>,
+    repair: Option<Finger>,
 ) -> Result<(HandState, StepReport), MappingError> {
-    let out = solve(model, target, start, cfg)
-        .map_err(|source| MappingError::Ik { primitive, source })?;
+    let ik = &cfg.ik;
+    let run = |from: &HandState| {
+        solve_with_goals(model, target, goals, from, ik)
+            .map_err(|source| MappingError::Ik { primitive, source })
+    };
+    let (n1, n2) = (model.n1(), model.n2());
+    let missed = |t: &[f64]| -> Vec<(Finger, FeatureGoal)> {
+        Finger::ALL
+            .into_iter()
+            .filter_map(|f| goals.features[f.index()].map(|g| (f, g)))
+            .filter(|(f, g)| !g.holds(finger_feature(t, *f, n1, n2)))
+            .collect()
+    };
+    let mut out = run(start)?;
+    let misses = missed(&out.writhe);
+    if !misses.is_empty() {
+        let cells = model.cells_per_finger();
+        let mut restart = out.state.clone();
+        let mut moved = false;
+        for (f, goal) in misses.iter().filter(|(f, _)| repair.is_none_or(|r| r == *f)) {
+            let block = target
+                .get(f.index() * cells..(f.index() + 1) * cells)
+                .unwrap_or(&[]);
+            let sign = match regrasp_core::taxonomy::Sign::of(block.iter().sum::<f64>()) {
+                Some(sign) => sign,
+                None => continue,
+            };
+            // A contact start may lie as near the pen as the guard lets the IK go, and need
+            // only be on the threshold itself: the contact goal then pulls it further in.
+            let mut search = cfg.search;
+            let wanted = match *goal {
+                FeatureGoal::AtMost(v) => {
+                    search.clearance = 1.0 + ik.collision_margin;
+                    search.max_ratio = 1.0 - ik.collision_margin;
+                    FeatureGoal::AtMost(v * FEATURE_MARGIN)
+                }
+                other => other,
+            };
+            if let Some((angles, _)) = find_finger_posture_for(
+                model,
+                *f,
+                sign,
+                &restart.angles,
+                &ik.collision_bound,
+                &search,
+                Preference::TargetMeeting(block, wanted),
+            ) {
+                restart.angles = angles;
+                moved = true;
+            }
+        }
+        if moved {
+            let again = run(&restart)?;
+            if missed(&again.writhe).len() < misses.len() {
+                out = again;
+            }
+        }
+    }
     let t = norm(target);
     let report = StepReport {
         status: out.status.clone(),
         iterations: out.iterations,
         residual: out.residual,
         relative_residual: if t > 0.0 { out.residual / t } else { 0.0 },
+        target: target.to_vec(),
+        achieved: out.writhe.clone(),
+        missed: missed(&out.writhe).len(),
     };
     Ok((out.state, report))
 }
@@ -494,7 +674,8 @@ fn map_task_once(
     for f in Finger::ALL {
         prefer_target_start(&fixed, &mut start_state, f, signs0.sign(f), &target0, cfg)?;
     }
-    let (state0, initial) = solve_to(&free, &target0, &start_state, &cfg.ik, None)?;
+    let goals0 = goals_for(&as_array(&first.skill.initial), |_| true, n1, cfg);
+    let (state0, initial) = solve_to(&free, &target0, &goals0, &start_state, cfg, None, None)?;
     let pen = free.pen_pose(&state0);
     let model = TopologyModel::new(hand, n1, n2, pen, false)?;
     let mut current = HandState {
@@ -543,6 +724,7 @@ fn map_task_once(
             }
             None => cfg.step_duration,
         };
+        let major = p.finger();
         // The primitive's initial posture.
         let signs_i = SignPattern::of_state(p.initial_state());
         let initial_params = as_array(&p.skill.initial);
@@ -558,7 +740,8 @@ fn map_task_once(
         )?);
         if k > 0 || !sign_resets.is_empty() {
             let target = initial_target;
-            let (s, r) = solve_to(&model, &target, &current, &cfg.ik, Some(k))?;
+            let goals = goals_for(&initial_params, |_| true, n1, cfg);
+            let (s, r) = solve_to(&model, &target, &goals, &current, cfg, Some(k), Some(major))?;
             current = s;
             reports.push(r);
             push_waypoint(
@@ -571,7 +754,6 @@ fn map_task_once(
             );
         }
 
-        let major = p.finger();
         let seq = major_sequence(
             p.primitive(),
             &initial_params[major.index()],
@@ -586,7 +768,10 @@ fn map_task_once(
             source,
         })?;
         let cells = n1 * n2;
-        let target_at = |major_matrix: &[f64], progress: f64| -> Result<Vec<f64>, MappingError> {
+        // An intermediate target, and the contact goals of the minor fingers in contact (the
+        // major finger is on its way between states: its matrix alone guides it).
+        type Target = (Vec<f64>, Goals);
+        let target_at = |major_matrix: &[f64], progress: f64| -> Result<Target, MappingError> {
             let mut params = [initial_params[0]; 3];
             for f in Finger::ALL {
                 params[f.index()] = minor_params(
@@ -599,7 +784,9 @@ fn map_task_once(
             if let Some(block) = t.get_mut(major.index() * cells..(major.index() + 1) * cells) {
                 block.copy_from_slice(major_matrix);
             }
-            Ok(t)
+            // The major finger's state is fixed at the primitive's ends only.
+            let major_fixed = progress <= 0.0 || progress >= 1.0;
+            Ok((t, goals_for(&params, |f| f != major || major_fixed, n1, cfg)))
         };
         // Targets solved forward from the current posture, and (crossover, attaching) targets
         // solved backward from the final posture, each with the minor fingers' progress.
@@ -648,8 +835,8 @@ fn map_task_once(
             }
         }
         for (m, progress) in &forward {
-            let target = target_at(m, *progress)?;
-            let (s, r) = solve_to(&model, &target, &current, &cfg.ik, Some(k))?;
+            let (target, goals) = target_at(m, *progress)?;
+            let (s, r) = solve_to(&model, &target, &goals, &current, cfg, Some(k), Some(major))?;
             current = s;
             reports.push(r);
             push_waypoint(
@@ -680,16 +867,32 @@ fn map_task_once(
             } else {
                 prefer_target_start(&model, &mut fin, major, signs_f.sign(major), &target, cfg)?;
             }
-            let (final_state, final_report) = solve_to(&model, &target, &fin, &cfg.ik, Some(k))?;
+            let goals = goals_for(&final_params, |_| true, n1, cfg);
+            let (final_state, final_report) =
+                solve_to(&model, &target, &goals, &fin, cfg, Some(k), Some(major))?;
             let mut back_states = Vec::with_capacity(backward.len());
             let mut back = final_state.clone();
             for (m, progress) in &backward {
-                let target = target_at(m, *progress)?;
-                let (s, r) = solve_to(&model, &target, &back, &cfg.ik, Some(k))?;
+                let (target, goals) = target_at(m, *progress)?;
+                let (s, r) = solve_to(&model, &target, &goals, &back, cfg, Some(k), Some(major))?;
                 back = s.clone();
                 back_states.push(s);
                 reports.push(r);
             }
+            // The final posture was solved from afar; the first backward solve from it may
+            // have found a contact posture the final solve missed (its feature goals keep the
+            // IK from crossing a ridge of the feature). Polish the final from there.
+            let (final_state, final_report) = match back_states.first() {
+                Some(near) if final_report.missed > 0 => {
+                    let (s2, r2) = solve_to(&model, &target, &goals, near, cfg, Some(k), Some(major))?;
+                    if r2.missed < final_report.missed {
+                        (s2, r2)
+                    } else {
+                        (final_state, final_report)
+                    }
+                }
+                _ => (final_state, final_report),
+            };
             reports.push(final_report);
             // The join: the current posture to the backward path's far end, around the pen.
             if let Some(meet) = back_states.last() {
@@ -767,6 +970,18 @@ fn map_task_once(
             sign_resets,
         });
         previous_end = p.end;
+    }
+    // Settle: hold the last posture long enough for the servos to arrive and for the last
+    // state to be the one read (recognition debounces, the monitor needs samples).
+    if let Some(last) = waypoints.last().map(|w| w.angles.clone()) {
+        push_waypoint(
+            hand,
+            &mut waypoints,
+            last,
+            cfg.settle,
+            WaypointKind::Hold,
+            task.primitives.len().checked_sub(1),
+        );
     }
     Ok(Trajectory {
         pen,

@@ -8,12 +8,14 @@
 //!   at half and a tenth of its peak (figure 4) and, for a span-wm, the span line.
 //! - [`figure18`]: contact locations on the pen before and after refinement (section 6.1).
 //! - [`joint_trajectories`]: the robot's joint angles over time against their limits.
+//! - [`writhe_fit`]: the mapping's target versus achieved writhe per IK solve and primitive.
 //!
 //! Colours follow the paper: thumb red, index green, middle blue.
 
 mod figure16;
 mod heatmap;
 mod mapping;
+pub mod writhe_fit;
 
 pub use figure16::figure16;
 pub use heatmap::{default_heatmap_frames, heatmap, write_heatmaps, MAX_DEFAULT_HEATMAPS};
