@@ -27,8 +27,7 @@ fn interdigital_step_maps_compiles_keeps_its_crossovers_and_round_trips_on_both_
         let mut cfg = MappingConfig::for_hand(&hand, n1, n2);
         cfg.steps_per_phase = 3;
         cfg.frame_period = Some(1.0 / rate);
-        let selected =
-            map_verified(&hand, &task, &cfg, rate, &options).expect("mapping");
+        let selected = map_verified(&hand, &task, &cfg, rate, &options).expect("mapping");
         assert!(selected.safe, "{name}: the chosen trajectory is safe");
         let traj = selected.trajectory;
         // Limits, speeds, eq. 18 and the clearance guard along the whole trajectory.

@@ -20,7 +20,8 @@ pub mod target;
 pub mod topology;
 
 pub use solve::{
-    finger_feature, solve, solve_with_goals, ContactGoal, FeatureGoal, Goals, IkConfig, IkError, IkIterate, IkOutcome, IkStatus, JacobianMethod, StallReason,
+    finger_feature, solve, solve_with_goals, ContactGoal, FeatureGoal, Goals, IkConfig, IkError,
+    IkIterate, IkOutcome, IkStatus, JacobianMethod, StallReason,
 };
 pub use target::{collision_bounds, synthesise_hand, Synthesis};
 pub use topology::{

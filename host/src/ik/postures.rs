@@ -194,7 +194,12 @@ pub fn find_finger_posture_for(
         }
         if let Preference::TargetMeeting(_, goal) = preference {
             // The feature of this finger's block alone (laid out as the first finger's).
-            if !goal.holds(finger_feature(&block, Finger::Thumb, model.n1(), model.n2())) {
+            if !goal.holds(finger_feature(
+                &block,
+                Finger::Thumb,
+                model.n1(),
+                model.n2(),
+            )) {
                 continue;
             }
         }

@@ -727,7 +727,9 @@ impl TopologyModel<'_> {
         h: CentralSteps,
         grad: &mut DMatrix<f64>,
     ) -> Result<(), TopologyError> {
-        self.central(s, h, 3 * self.n1, grad, |m, st, out| m.clearance_into(st, out))
+        self.central(s, h, 3 * self.n1, grad, |m, st, out| {
+            m.clearance_into(st, out)
+        })
     }
 
     /// The gradient of [`TopologyModel::point_distances_into`] by central differences.

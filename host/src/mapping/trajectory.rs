@@ -52,8 +52,8 @@ use crate::ik::{
     finger_feature, solve_with_goals, ContactGoal, FeatureGoal, Goals, HandState, IkConfig,
     IkError, IkStatus, StrandPoint, Synthesis, TopologyError, TopologyModel,
 };
-use regrasp_core::params::denormalise;
 use crate::task::{HandParams, TaskModel, WmParams};
+use regrasp_core::params::denormalise;
 
 /// The weight of each finger's total writhe in the mapping's IK objective
 /// ([`IkConfig::total_weight`]). Without it (0) the robot matches the target cells' shape
@@ -181,7 +181,7 @@ pub struct StepReport {
     pub iterations: usize,
     /// `|t_d - t(r)|` at the end.
     pub residual: f64,
-    /// `residual / |t_d|` (0 for a zero target).
+    /// `|t_d - t(r)| / |t_d|`, the matrices alone (0 for a zero target).
     pub relative_residual: f64,
     /// The target `t_d` (thumb, index, middle blocks of `n1 x n2`, row-major), for the plot
     /// of target versus achieved writhe.
@@ -429,7 +429,10 @@ fn solve_to(
         let cells = model.cells_per_finger();
         let mut restart = out.state.clone();
         let mut moved = false;
-        for (f, goal) in misses.iter().filter(|(f, _)| repair.is_none_or(|r| r == *f)) {
+        for (f, goal) in misses
+            .iter()
+            .filter(|(f, _)| repair.is_none_or(|r| r == *f))
+        {
             let block = target
                 .get(f.index() * cells..(f.index() + 1) * cells)
                 .unwrap_or(&[]);
@@ -473,7 +476,18 @@ fn solve_to(
         status: out.status.clone(),
         iterations: out.iterations,
         residual: out.residual,
-        relative_residual: if t > 0.0 { out.residual / t } else { 0.0 },
+        // The matrices' distance alone (`residual` is the whole objective, goals included).
+        relative_residual: if t > 0.0 {
+            norm(
+                &target
+                    .iter()
+                    .zip(&out.writhe)
+                    .map(|(a, b)| a - b)
+                    .collect::<Vec<_>>(),
+            ) / t
+        } else {
+            0.0
+        },
         target: target.to_vec(),
         achieved: out.writhe.clone(),
         missed: missed(&out.writhe).len(),
@@ -786,7 +800,10 @@ fn map_task_once(
             }
             // The major finger's state is fixed at the primitive's ends only.
             let major_fixed = progress <= 0.0 || progress >= 1.0;
-            Ok((t, goals_for(&params, |f| f != major || major_fixed, n1, cfg)))
+            Ok((
+                t,
+                goals_for(&params, |f| f != major || major_fixed, n1, cfg),
+            ))
         };
         // Targets solved forward from the current posture, and (crossover, attaching) targets
         // solved backward from the final posture, each with the minor fingers' progress.
@@ -884,7 +901,8 @@ fn map_task_once(
             // IK from crossing a ridge of the feature). Polish the final from there.
             let (final_state, final_report) = match back_states.first() {
                 Some(near) if final_report.missed > 0 => {
-                    let (s2, r2) = solve_to(&model, &target, &goals, near, cfg, Some(k), Some(major))?;
+                    let (s2, r2) =
+                        solve_to(&model, &target, &goals, near, cfg, Some(k), Some(major))?;
                     if r2.missed < final_report.missed {
                         (s2, r2)
                     } else {
