@@ -54,7 +54,7 @@ fn task(prims: Vec<(GraspState, GraspState, HandParams, HandParams)>) -> TaskMod
 
 #[test]
 fn constraint_3_moves_every_contact_into_the_robot_fingers_region() {
-    let hand = hand("rs303-20dof"); // thumb [0.1, 0.95], index and middle [0.0, 0.95]
+    let hand = hand("rs303-20dof"); // thumb [0.1, 0.7], index and middle [0.0, 0.7]
     let hp = HandParams {
         thumb: peak(0.3, 0.99, 0.0),
         index: peak(-0.3, -0.4, 0.1),
@@ -70,14 +70,14 @@ fn constraint_3_moves_every_contact_into_the_robot_fingers_region() {
         &RefineConfig::default(),
     );
     let p = &out.primitives[0].skill;
-    assert_eq!(px(&p.initial.thumb), 0.95);
+    assert_eq!(px(&p.initial.thumb), 0.7);
     assert_eq!(px(&p.initial.index), 0.0);
     assert_eq!(px(&p.initial.middle), 0.5);
     let c3: Vec<_> = report.by_rule(Rule::Constraint3).collect();
     assert!(c3.iter().any(|c| c.finger == Finger::Thumb
         && c.end == End::Initial
         && c.before == 0.99
-        && c.after == 0.95));
+        && c.after == 0.7));
     assert!(c3.iter().all(|c| c.parameter == Parameter::Px));
 }
 
