@@ -85,7 +85,7 @@ fn interdigital_step_is_on_track_and_a_stalled_index_diverges() {
         .skip(1)
         .find(|(k, e)| e.state.finger(Finger::Index) != expected[k - 1].state.finger(Finger::Index))
         .expect("the index changes state");
-    let from = first.tick - u32::from(first.early) - 5;
+    let from = first.tick.saturating_sub(u32::from(first.early) + 5);
     let o = SimOptions {
         faults: vec![SimFault::Stall {
             finger: Finger::Index,
