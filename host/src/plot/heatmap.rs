@@ -35,8 +35,9 @@ pub fn default_heatmap_frames(rec: &Recognition) -> Vec<usize> {
     frames
 }
 
-/// Red for positive writhe, blue for negative, white at zero; `v` in `[-1, 1]`.
-fn diverging(v: f64) -> RGBColor {
+/// Red for positive writhe, blue for negative, white at zero; `v` in `[-1, 1]` (also the
+/// colours of the target-versus-achieved heatmaps, [`super::writhe_fit`]).
+pub(crate) fn diverging(v: f64) -> RGBColor {
     let v = if v.is_finite() {
         v.clamp(-1.0, 1.0)
     } else {

@@ -767,23 +767,6 @@ fn draw_residuals(area: &Area<'_>, series: &WritheFitSeries) -> DrawResult {
     draw_legend(&legend, &entries)
 }
 
-/// Red for positive writhe, blue for negative, white at zero; `v` in `[-1, 1]` (the colours
-/// of the frame heatmaps, [`super::heatmap`]).
-fn diverging(v: f64) -> RGBColor {
-    let v = if v.is_finite() {
-        v.clamp(-1.0, 1.0)
-    } else {
-        0.0
-    };
-    let mix =
-        |a: u8, b: u8, t: f64| (f64::from(a) + (f64::from(b) - f64::from(a)) * t).round() as u8;
-    if v >= 0.0 {
-        RGBColor(255, mix(255, 40, v), mix(255, 30, v))
-    } else {
-        RGBColor(mix(255, 30, -v), mix(255, 90, -v), 255)
-    }
-}
-
 /// The colour scale shared by a primitive's target and achieved heatmaps: one over the
 /// largest finite `|cell|` of both (0 when both are zero), so equal colours mean equal writhe.
 pub fn shared_scale(a: &[f64], b: &[f64]) -> f64 {
@@ -867,7 +850,10 @@ fn draw_cells(
     chart
         .draw_series(block.iter().enumerate().map(|(c, &v)| {
             let (i, j) = ((c / n2) as f64, (c % n2) as f64);
-            Rectangle::new([(j, i), (j + 1.0, i + 1.0)], diverging(v * scale).filled())
+            Rectangle::new(
+                [(j, i), (j + 1.0, i + 1.0)],
+                super::heatmap::diverging(v * scale).filled(),
+            )
         }))
         .map_err(boxed)?;
     // The matrix's outline, so a zero block is still seen as a matrix.
