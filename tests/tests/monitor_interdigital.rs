@@ -11,7 +11,7 @@
 //! expected transition from them.
 
 use regrasp_core::monitor::PenPhase;
-use regrasp_core::taxonomy::Finger;
+use regrasp_core::taxonomy::{Finger, WmType};
 use regrasp_host::hand::{hands_dir, HandModel};
 use regrasp_host::mapping::refine::{refine, RefineConfig};
 use regrasp_host::mapping::{map_task, MappingConfig};
@@ -78,13 +78,27 @@ fn interdigital_step_is_on_track_and_a_stalled_index_diverges() {
         );
     }
 
-    // The index stalls just before its first expected transition's window opens.
-    let (k, first) = expected
-        .iter()
-        .enumerate()
-        .skip(1)
-        .find(|(k, e)| e.state.finger(Finger::Index) != expected[k - 1].state.finger(Finger::Index))
-        .expect("the index changes state");
+    // The index's attaching transition: of its transitions into contact (peak-wm), the one held
+    // longest. The mapped trajectory passes the index close to the pen on the way, and the
+    // predicted states flicker there for a few ticks (grazes the near-miss tolerance accepts);
+    // the attach the primitive is about is the contact the index then keeps. The index stalls
+    // just before that transition's early window opens.
+    let index_changes: Vec<usize> = (1..expected.len())
+        .filter(|&k| {
+            expected[k].state.finger(Finger::Index) != expected[k - 1].state.finger(Finger::Index)
+        })
+        .collect();
+    let held = |n: usize| -> u32 {
+        let k = index_changes[n];
+        index_changes
+            .get(n + 1)
+            .map_or(u32::MAX, |&next| expected[next].tick - expected[k].tick)
+    };
+    let (k, first) = (0..index_changes.len())
+        .filter(|&n| expected[index_changes[n]].state.finger(Finger::Index).kind == WmType::Peak)
+        .max_by_key(|&n| held(n))
+        .map(|n| (index_changes[n], &expected[index_changes[n]]))
+        .expect("the index attaches");
     let from = first.tick.saturating_sub(u32::from(first.early) + 5);
     let o = SimOptions {
         faults: vec![SimFault::Stall {
