@@ -244,6 +244,28 @@ fn interdigital(c: &mut Criterion) {
                 map_task(&hand, &task, &cfg).expect("mapping")
             })
         });
+        // What `regrasp plan` runs: the variants in order until one is safe and its round
+        // trip holds, each round trip included.
+        let options = Options::default();
+        let chosen =
+            regrasp_host::mapping::select::map_verified(&hand, &task, &cfg, 30.0, &options)
+                .expect("mapping");
+        println!(
+            "{name}: Interdigital Step, verified: {:?} with pen {:?}, round trip {:?}",
+            chosen.variant, chosen.pen, chosen.round_trip.verdict
+        );
+        group.bench_function("map_verified_interdigital_step", |b| {
+            b.iter(|| {
+                regrasp_host::mapping::select::map_verified(
+                    &hand,
+                    black_box(&task),
+                    &cfg,
+                    30.0,
+                    &options,
+                )
+                .expect("mapping")
+            })
+        });
         group.finish();
     }
 }

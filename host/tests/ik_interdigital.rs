@@ -91,19 +91,12 @@ fn interdigital_step_maps_compiles_keeps_its_crossovers_and_round_trips_on_both_
         assert_eq!(robot, human, "{name}: sign groups");
         // The round trip proper: the robot's primitives, recognised with thresholds calibrated
         // for its fingers (mapping::roundtrip module docs), are the human's, in order, between
-        // the same states. It holds on the rs303 hand (since the contact and feature goals of
-        // the mapping). On the quad hand the first three primitives agree; during the index's
-        // attaching the straight approach to the contact posture touches, leaves and touches
-        // the pen again, read as an extra detaching and attaching (open item of issue 5).
+        // the same states, on both hands.
         let agreed = match &rt.verdict {
             Verdict::Same => rt.expected.len(),
             Verdict::Diverged { index, .. } => *index,
         };
-        let floor = if name == "quad-16dof" {
-            3
-        } else {
-            rt.expected.len()
-        };
+        let floor = rt.expected.len();
         assert!(
             agreed >= floor,
             "{name}: round trip agrees on {agreed} of {} primitives: {:?}",

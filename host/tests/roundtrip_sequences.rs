@@ -2,9 +2,9 @@
 //! same path as `regrasp plan`: recognition, refinement, mapping, the robot's trajectory
 //! recognised again. `generate`'s defaults make the demonstrations (as a user gets them).
 //!
-//! Two of the six combinations hold (both on the default rs303 hand). The four that do not
-//! are kept as ignored tests naming why, so that `cargo test -- --ignored` shows where the
-//! mapping stands (issue 5).
+//! All six combinations hold: the mapping (`mapping::select::map_verified`) tries the
+//! recognition goals with the hand's nominal pen pose first, then with the pen pose solved with
+//! the first posture; the quad hand's Span-Ends needs the second, the other five take the first.
 
 use regrasp_host::commands::plan::plan_recognition;
 use regrasp_host::hand::{hands_dir, HandModel};
@@ -38,25 +38,21 @@ fn robot_repeats_lift_and_return_on_the_rs303_hand() {
 }
 
 #[test]
-#[ignore = "open (issue 5): with the goals the quad trajectory cuts the clearance guard's corner between waypoints; with the paper's objective the index leaves the pen while the middle detaches"]
 fn robot_repeats_lift_and_return_on_the_quad_hand() {
     assert_same(Sequence::LiftAndReturn, "quad-16dof");
 }
 
 #[test]
-#[ignore = "open (issue 5): with the pen fixed in the hand frame after the first posture, the quad index finds no contact posture on the pen's other side after its crossover"]
 fn robot_repeats_span_ends_on_the_quad_hand() {
     assert_same(Sequence::SpanEnds, "quad-16dof");
 }
 
 #[test]
-#[ignore = "open (issue 5): with the pen fixed in the hand frame after the first posture, the rs303 index finds no contact posture on the pen's other side after its crossover"]
 fn robot_repeats_span_ends_on_the_rs303_hand() {
     assert_same(Sequence::SpanEnds, "rs303-20dof");
 }
 
 #[test]
-#[ignore = "open (issue 5): the quad thumb's detaching is read as the index's (the index's straight approach to its contact posture touches, leaves and touches the pen again)"]
 fn robot_repeats_the_interdigital_step_on_the_quad_hand() {
     assert_same(Sequence::InterdigitalStep, "quad-16dof");
 }

@@ -130,6 +130,8 @@ pub struct Planned {
     pub round_trip: RoundTrip,
     /// Which mapping objective was chosen (`mapping::select`).
     pub variant: crate::mapping::select::Variant,
+    /// Where the chosen mapping put the pen.
+    pub pen: crate::mapping::select::PenChoice,
     /// Whether eq. 18 and the clearance guard hold along the whole trajectory.
     pub safe: bool,
 }
@@ -166,6 +168,7 @@ pub fn plan_recognition(
         trajectory: selected.trajectory,
         round_trip: selected.round_trip,
         variant: selected.variant,
+        pen: selected.pen,
         safe: selected.safe,
     })
 }
@@ -240,12 +243,13 @@ pub fn summary(planned: &Planned, hand: &HandModel, each_change: bool) -> String
     }
     let _ = writeln!(
         s,
-        "mapping objective: {}; eq. 18 and the clearance guard along the whole trajectory: {}",
+        "mapping objective: {}; pen pose: {}; eq. 18 and the clearance guard along the whole trajectory: {}",
         match planned.variant {
             crate::mapping::select::Variant::RecognitionGoals =>
                 "writhe target with contact and feature goals",
             crate::mapping::select::Variant::PaperObjective => "the paper's writhe objective alone",
         },
+        planned.pen.describe(),
         if planned.safe { "hold" } else { "VIOLATED" }
     );
     let rt = &planned.round_trip;
@@ -308,6 +312,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "waypoints": planned.trajectory.waypoints.len(),
             "refinement_changes": planned.refine_report.changes,
             "mapping_objective": planned.variant,
+            "pen_pose": planned.pen,
             "safe": planned.safe,
             "round_trip": {
                 "same": same,

@@ -189,9 +189,13 @@ impl FeatureGoal {
 /// the block is missing (no fit, read as apart, as the core does).
 pub fn finger_feature(t: &[f64], finger: Finger, n1: usize, n2: usize) -> f64 {
     let cells = n1 * n2;
-    let Some(block) = t.get(finger.index() * cells..(finger.index() + 1) * cells) else {
-        return f64::INFINITY;
-    };
+    t.get(finger.index() * cells..(finger.index() + 1) * cells)
+        .map_or(f64::INFINITY, |block| block_feature(block, n1, n2))
+}
+
+/// The contact feature of one finger's `n1 x n2` matrix (row-major); +inf when it has another
+/// size (no fit, read as apart, as the core does).
+pub fn block_feature(block: &[f64], n1: usize, n2: usize) -> f64 {
     match regrasp_core::writhe::MatrixView::new(block, n1, n2) {
         Ok(m) => {
             regrasp_core::feature::contact_feature(m, &regrasp_core::fit::FitConfig::default())
@@ -608,6 +612,21 @@ pub fn solve_with_goals(
                 .collect();
             (-&dist_grad, h)
         });
+        // The feature goals' rows, stacked under the guard's: the line search alone would
+        // refuse every step in which one finger crosses its goal, and the other fingers
+        // would stall with it (found on Span-Ends: a thumb at its goal kept the index from
+        // crossing over, 0 iterations in 30 solves).
+        let constraint_rows = stack_rows(
+            guard_rows,
+            feature_rows(
+                &jac,
+                &t,
+                &feature_goals,
+                &features,
+                (n1, n2),
+                cfg.collision_margin,
+            ),
+        );
         let e: Vec<f64> = target.iter().zip(&t).map(|(a, b)| a - b).collect();
         // The total-writhe rows: kappa times the sum of each finger's rows of J and errors.
         for f in 0..totals {
@@ -660,7 +679,7 @@ pub fn solve_with_goals(
                 lo: &lo,
                 hi: &hi,
                 bound,
-                extra: guard_rows.as_ref().map(|(g, h)| (g, h.as_slice())),
+                extra: constraint_rows.as_ref().map(|(g, h)| (g, h.as_slice())),
                 objective: (objective_rows.nrows() > 0)
                     .then_some((&objective_rows, objective_err.as_slice())),
             })
@@ -795,4 +814,99 @@ pub fn solve_with_goals(
         iterations,
         trace,
     })
+}
+
+/// The feature goals linearised for the QP: a row `g dr <= h` per finger goal, where `g` is the
+/// feature's derivative along each coordinate's change of the finger's block (`J`'s columns,
+/// by central differences of the core's feature on `t +- h J_k`: the feature comes from an
+/// iterative fit, which has no closed-form gradient) and `h` lets the feature move up to a
+/// `margin` inside its threshold, or, where it is already there or beyond, not worsen. Goals
+/// whose feature is not finite (no fit: the finger reads as apart) get no row; the line search
+/// still checks every goal on the true feature.
+fn feature_rows(
+    jac: &DMatrix<f64>,
+    t: &[f64],
+    goals: &[(Finger, FeatureGoal)],
+    features: &[f64],
+    (n1, n2): (usize, usize),
+    margin: f64,
+) -> Option<(DMatrix<f64>, Vec<f64>)> {
+    let cells = n1 * n2;
+    let n = jac.ncols();
+    let mut rows: Vec<(Vec<f64>, f64)> = Vec::new();
+    let mut probe = t.to_vec();
+    for ((finger, goal), &now) in goals.iter().zip(features) {
+        if !now.is_finite() {
+            continue;
+        }
+        let block = finger.index() * cells..(finger.index() + 1) * cells;
+        let Some(cells_now) = t.get(block.clone()) else {
+            continue;
+        };
+        let scale = cells_now.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if !(scale > 0.0) {
+            continue;
+        }
+        let mut grad = vec![0.0; n];
+        for (k, g) in grad.iter_mut().enumerate() {
+            let col_max = block
+                .clone()
+                .map(|i| jac[(i, k)].abs())
+                .fold(0.0_f64, f64::max);
+            if !(col_max > 0.0) {
+                continue;
+            }
+            // A step that changes the block by at most 1e-3 of its largest cell.
+            let h = 1e-3 * scale / col_max;
+            let mut at = |sign: f64| -> f64 {
+                for i in block.clone() {
+                    probe[i] = t[i] + sign * h * jac[(i, k)];
+                }
+                let v = finger_feature(&probe, *finger, n1, n2);
+                probe[block.clone()].copy_from_slice(cells_now);
+                v
+            };
+            let d = (at(1.0) - at(-1.0)) / (2.0 * h);
+            if d.is_finite() {
+                *g = d;
+            }
+        }
+        match *goal {
+            FeatureGoal::AtMost(v) => {
+                let room = ((1.0 - margin) * v - now).max(0.0);
+                rows.push((grad, room));
+            }
+            FeatureGoal::AtLeast(v) => {
+                let room = (now - (1.0 + margin) * v).max(0.0);
+                rows.push((grad.iter().map(|g| -g).collect(), room));
+            }
+        }
+    }
+    if rows.is_empty() {
+        return None;
+    }
+    let g = DMatrix::from_fn(rows.len(), n, |r, c| rows[r].0[c]);
+    Some((g, rows.into_iter().map(|(_, h)| h).collect()))
+}
+
+/// Two optional blocks of `G dr <= h` rows, one under the other.
+fn stack_rows(
+    a: Option<(DMatrix<f64>, Vec<f64>)>,
+    b: Option<(DMatrix<f64>, Vec<f64>)>,
+) -> Option<(DMatrix<f64>, Vec<f64>)> {
+    match (a, b) {
+        (Some((ga, ha)), Some((gb, hb))) => {
+            let n = ga.ncols();
+            let g = DMatrix::from_fn(ga.nrows() + gb.nrows(), n, |r, c| {
+                if r < ga.nrows() {
+                    ga[(r, c)]
+                } else {
+                    gb[(r - ga.nrows(), c)]
+                }
+            });
+            Some((g, ha.into_iter().chain(hb).collect()))
+        }
+        (a, None) => a,
+        (None, b) => b,
+    }
 }

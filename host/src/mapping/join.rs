@@ -19,6 +19,7 @@
 
 use regrasp_core::taxonomy::Finger;
 
+use crate::ik::solve::block_feature;
 use crate::ik::{HandState, TopologyError, TopologyModel};
 
 /// Settings of the join planner.
@@ -93,6 +94,7 @@ struct Checker<'a, 'h> {
     to: &'a HandState,
     sigma: f64,
     min_distance: Option<f64>,
+    min_feature: Option<f64>,
     block: Vec<f64>,
     distances: Vec<f64>,
     resolution: f64,
@@ -133,6 +135,12 @@ impl Checker<'_, '_> {
     fn free(&mut self, q: &[f64]) -> Result<bool, TopologyError> {
         if self.ratio(q)? > 1.0 {
             return Ok(false);
+        }
+        // `ratio` left the finger's matrix in `block`.
+        if let Some(floor) = self.min_feature {
+            if block_feature(&self.block, self.model.n1(), self.model.n2()) < floor {
+                return Ok(false);
+            }
         }
         let Some(min) = self.min_distance else {
             return Ok(true);
@@ -242,9 +250,21 @@ pub fn straight_ratio(
     Ok(worst)
 }
 
+/// What a join must keep, besides eq. 18's bound.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JoinLimits {
+    /// The finger's clearance guard distance: its segments keep at least this far from the
+    /// pen's axis.
+    pub min_distance: Option<f64>,
+    /// The finger's contact feature (`sigma_f / n1 / |w|`) stays at least this: the finger is
+    /// in a span-wm on both ends and must not be read as touching the pen on the way
+    /// (recognition reads a contact below its low threshold). Found on rs303's Span-Ends: a
+    /// straight join within the bound grazed the pen (feature 0.72 against 0.76).
+    pub min_feature: Option<f64>,
+}
+
 /// Plans the move of `finger` from `from` to `to` (see the module docs); `sigma` is the
-/// collision bound per finger, `min_distance` the finger's clearance guard distance (its
-/// segments must keep at least this far from the pen's axis), if any. [`JoinPath::NotFound`] when no clear path was found within the
+/// collision bound per finger. [`JoinPath::NotFound`] when no clear path was found within the
 /// budget.
 pub fn plan_join(
     model: &TopologyModel<'_>,
@@ -252,9 +272,13 @@ pub fn plan_join(
     from: &HandState,
     to: &HandState,
     sigma: &[f64; 3],
-    min_distance: Option<f64>,
+    limits: JoinLimits,
     planner: &JoinPlanner,
 ) -> Result<PlannedJoin, TopologyError> {
+    let JoinLimits {
+        min_distance,
+        min_feature,
+    } = limits;
     let hand = model.hand();
     let joints = hand.finger(finger).joints.clone();
     let qa: Vec<f64> = joints
@@ -283,6 +307,7 @@ pub fn plan_join(
         to,
         sigma: sigma[finger.index()],
         min_distance,
+        min_feature,
         block: vec![0.0; model.cells_per_finger()],
         distances: vec![0.0; 3 * model.n1()],
         resolution: planner.edge_resolution,

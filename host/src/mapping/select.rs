@@ -1,17 +1,31 @@
-//! Choosing the mapping by its round trip: the task is mapped with the recognition goals
-//! ([`MappingConfig::for_hand`]: contact goals and feature goals beside the writhe target) and,
-//! if that trajectory is not safe or its round trip diverges, with the paper's objective alone
-//! ([`MappingConfig::paper_objective`]). The first variant that is safe (eq. 18 and the
-//! clearance guard hold along every straight segment, not only at the waypoints) and whose
-//! round trip holds is taken; otherwise the first safe one, so that `regrasp plan` reports
-//! the divergence of a plan that could be run; otherwise the first.
+//! Choosing the mapping by its round trip. The task is mapped in up to three variants, in this
+//! order, and the first that is safe (eq. 18 and the clearance guard hold along every straight
+//! segment, not only at the waypoints) and whose round trip holds is taken; otherwise the
+//! first safe one, so that `regrasp plan` reports the divergence of a plan that could be run;
+//! otherwise the first:
 //!
-//! Why two: the goals make fingers touch the pen the way recognition reads a contact (the
-//! round trip holds on more sequences and hands), but they also park fingers at the guard
-//! distance, where a straight joint-space move between two such postures can cut the
-//! guard's corner (measured: 0.91 of the guard distance on the quad hand's Interdigital
-//! Step). The round trip is the acceptance test; both variants are the same algorithm with
-//! different weights, and the report names the one used.
+//! 1. the recognition goals ([`MappingConfig::for_hand`]: contact and feature goals beside the
+//!    writhe target) with the pen at the hand map's nominal pose;
+//! 2. the recognition goals with the pen pose solved with the first posture (the paper's
+//!    generalised coordinate, section 6.2.1);
+//! 3. the paper's objective alone ([`MappingConfig::paper_objective`]), pen pose solved.
+//!
+//! Why the goals: they make fingers touch the pen the way recognition reads a contact; the
+//! paper's objective alone leaves fingers 20 mm off the pen, read as apart. Why the paper's
+//! objective stays as a fallback: the goals park fingers at the guard distance, where a
+//! straight joint-space move between two such postures can cut the guard's corner (measured:
+//! 0.91 of the guard distance on the quad hand's Interdigital Step).
+//!
+//! Why the nominal pen first: the map's nominal pose was chosen by a search for the pose where
+//! thumb, index and middle each reach both sides of the pen near contact, a property of the
+//! whole task; solving the pose with the first posture optimises the first state alone and
+//! can move the pen where a later state is out of reach (measured, with the goals: the
+//! solved pose loses Lift-and-Return on both hands and Span-Ends on rs303, where the index
+//! finds no contact on the pen's other side after its crossover; the nominal pose loses only
+//! the quad hand's Span-Ends, whose middle finds no way around the pen).
+//!
+//! The round trip is the acceptance test; the variants are the same algorithm with different
+//! weights and pen coordinates, and the report names the one used.
 
 use super::roundtrip::{round_trip, RoundTrip, RoundTripError, Verdict};
 use super::trajectory::{map_task, MappingConfig, MappingError, Trajectory};
@@ -29,14 +43,36 @@ pub enum Variant {
     PaperObjective,
 }
 
+/// Where the pen is in the hand frame during the task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenChoice {
+    /// The hand map's nominal pen pose (`[pen]` of `servos.toml`, or the sign group's posture).
+    Nominal,
+    /// Solved with the first posture, then fixed in the hand frame.
+    FirstPosture,
+}
+
+impl PenChoice {
+    /// A phrase for reports.
+    pub const fn describe(self) -> &'static str {
+        match self {
+            PenChoice::Nominal => "the hand map's nominal pose",
+            PenChoice::FirstPosture => "solved with the first posture",
+        }
+    }
+}
+
 /// The chosen mapping.
 pub struct Selected {
     /// The trajectory.
     pub trajectory: Trajectory,
     /// Its round trip.
     pub round_trip: RoundTrip,
-    /// Which variant it is.
+    /// Which objective produced it.
     pub variant: Variant,
+    /// Where the pen is.
+    pub pen: PenChoice,
     /// Whether eq. 18 and the clearance guard hold along the whole trajectory.
     pub safe: bool,
 }
@@ -65,14 +101,26 @@ pub fn map_verified(
     rate_hz: f64,
     options: &Options,
 ) -> Result<Selected, SelectError> {
+    let with_pen = |cfg: MappingConfig, pen: PenChoice| MappingConfig {
+        free_pen_pose: pen == PenChoice::FirstPosture,
+        ..cfg
+    };
     let variants = [
-        (Variant::RecognitionGoals, base.clone()),
-        (Variant::PaperObjective, base.paper_objective()),
-    ];
+        (Variant::RecognitionGoals, PenChoice::Nominal),
+        (Variant::RecognitionGoals, PenChoice::FirstPosture),
+        (Variant::PaperObjective, PenChoice::FirstPosture),
+    ]
+    .map(|(variant, pen)| {
+        let cfg = match variant {
+            Variant::RecognitionGoals => base.clone(),
+            Variant::PaperObjective => base.paper_objective(),
+        };
+        (variant, pen, with_pen(cfg, pen))
+    });
     let (n1, n2) = (task.finger_segments, task.pen_segments);
     let mut candidates: Vec<Selected> = Vec::new();
     let mut first_error = None;
-    for (variant, cfg) in variants {
+    for (variant, pen, cfg) in variants {
         let trajectory = match map_task(hand, task, &cfg) {
             Ok(t) => t,
             Err(e) => {
@@ -96,6 +144,7 @@ pub fn map_verified(
             trajectory,
             round_trip,
             variant,
+            pen,
             safe,
         });
         if done {

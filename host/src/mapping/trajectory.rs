@@ -40,7 +40,7 @@ use regrasp_core::params::SynthError;
 use regrasp_core::taxonomy::{Finger, Primitive, Sign};
 
 use super::intermediate::{major_sequence, minor_params, SequenceError};
-use super::join::{plan_join, JoinPath, JoinPlanner};
+use super::join::{plan_join, JoinLimits, JoinPath, JoinPlanner};
 use crate::hand::pen::PenPose;
 use crate::hand::{HandModel, SignPattern};
 use crate::ik::postures::{
@@ -606,6 +606,44 @@ fn prefer_target_start(
     Ok(false)
 }
 
+/// The states to insert so that the move of `major` from `from` to `to` keeps clear of the
+/// pen: none when the straight move is clear, else a path planned around it
+/// ([`plan_join`]). An IK step is short and almost always straight; but a solve that restarts
+/// the major finger from a searched posture (`solve_to`'s repair) jumps its joints, and the
+/// straight move to the restart can pass through the pen (measured on rs303's
+/// Lift-and-Return: a 1.75 rad jump reaching 1.55 x eq. 18's bound). `min_feature`: the
+/// finger is in a span-wm at both ends and must not be read as touching on the way.
+fn connect(
+    model: &TopologyModel<'_>,
+    major: Finger,
+    from: &HandState,
+    to: &HandState,
+    min_feature: Option<f64>,
+    cfg: &MappingConfig,
+    primitive: usize,
+) -> Result<Vec<HandState>, MappingError> {
+    let planned = plan_join(
+        model,
+        major,
+        from,
+        to,
+        &cfg.ik.collision_bound,
+        JoinLimits {
+            min_distance: cfg.ik.min_distance.map(|d| d[major.index()]),
+            min_feature,
+        },
+        &cfg.join,
+    )?;
+    match planned.path {
+        JoinPath::Straight => Ok(Vec::new()),
+        JoinPath::Planned(states) => Ok(states),
+        JoinPath::NotFound => Err(MappingError::JoinBlocked {
+            primitive,
+            straight_ratio: planned.straight_ratio,
+        }),
+    }
+}
+
 /// Appends a waypoint after the last one, its segment timed as the module docs say.
 fn push_waypoint(
     hand: &HandModel,
@@ -798,8 +836,12 @@ fn map_task_once(
             if let Some(block) = t.get_mut(major.index() * cells..(major.index() + 1) * cells) {
                 block.copy_from_slice(major_matrix);
             }
-            // The major finger's state is fixed at the primitive's ends only.
-            let major_fixed = progress <= 0.0 || progress >= 1.0;
+            // The major finger's state is fixed at the primitive's ends, and throughout a
+            // crossover (span-wm from S_i to S_m: only its sign changes, through the zero-wm;
+            // without the goal the IK let the rs303 middle graze the pen on its way, which
+            // recognition rightly read as an attaching and a detaching).
+            let major_fixed =
+                progress <= 0.0 || progress >= 1.0 || p.primitive() == Primitive::Crossover;
             Ok((
                 t,
                 goals_for(&params, |f| f != major || major_fixed, n1, cfg),
@@ -851,9 +893,22 @@ fn map_task_once(
                 }
             }
         }
+        // A crossover's major finger is in a span-wm all along; a detaching's changes type.
+        let span_floor = cfg.classes.map(|(low, _)| low * FEATURE_MARGIN);
+        let forward_floor = span_floor.filter(|_| p.primitive() == Primitive::Crossover);
         for (m, progress) in &forward {
             let (target, goals) = target_at(m, *progress)?;
             let (s, r) = solve_to(&model, &target, &goals, &current, cfg, Some(k), Some(major))?;
+            for via in connect(&model, major, &current, &s, forward_floor, cfg, k)? {
+                push_waypoint(
+                    hand,
+                    &mut waypoints,
+                    via.angles,
+                    0.0,
+                    WaypointKind::Join,
+                    Some(k),
+                );
+            }
             current = s;
             reports.push(r);
             push_waypoint(
@@ -920,7 +975,10 @@ fn map_task_once(
                     &current,
                     meet,
                     &cfg.ik.collision_bound,
-                    cfg.ik.min_distance.map(|d| d[major.index()]),
+                    JoinLimits {
+                        min_distance: cfg.ik.min_distance.map(|d| d[major.index()]),
+                        min_feature: span_floor,
+                    },
                     &cfg.join,
                 )?;
                 let inserted = match &planned.path {
@@ -957,7 +1015,23 @@ fn map_task_once(
                     max_joint_change,
                 });
             }
-            for s in back_states.iter().rev() {
+            // The backward path run forward, each move checked as the forward steps are (the
+            // span floor again only for a crossover: an attaching's major finger turns to a
+            // contact somewhere along it).
+            let mut previous: Option<&HandState> = back_states.last();
+            for (n, s) in back_states.iter().rev().enumerate() {
+                if let Some(from) = previous.filter(|_| n > 0) {
+                    for via in connect(&model, major, from, s, forward_floor, cfg, k)? {
+                        push_waypoint(
+                            hand,
+                            &mut waypoints,
+                            via.angles,
+                            0.0,
+                            WaypointKind::Join,
+                            Some(k),
+                        );
+                    }
+                }
                 push_waypoint(
                     hand,
                     &mut waypoints,
@@ -966,6 +1040,19 @@ fn map_task_once(
                     WaypointKind::Step,
                     Some(k),
                 );
+                previous = Some(s);
+            }
+            if let Some(from) = back_states.first() {
+                for via in connect(&model, major, from, &final_state, forward_floor, cfg, k)? {
+                    push_waypoint(
+                        hand,
+                        &mut waypoints,
+                        via.angles,
+                        0.0,
+                        WaypointKind::Join,
+                        Some(k),
+                    );
+                }
             }
             push_waypoint(
                 hand,
