@@ -288,8 +288,9 @@ pub enum MappingError {
         /// The cause.
         source: IkError,
     },
-    /// No clear path joins a crossover's two halves.
-    #[error("primitive {primitive}: no path around the pen joins the crossover's halves (the straight move reaches {straight_ratio:.1} x the collision bound)")]
+    /// No clear path for a move of the major finger: a crossover's or an attaching's join,
+    /// or the move to a restarted solve.
+    #[error("primitive {primitive}: no path around the pen for the major finger's move (a crossover's join or a restarted IK solve; the straight move reaches {straight_ratio:.1} x the collision bound)")]
     JoinBlocked {
         /// The primitive.
         primitive: usize,
@@ -790,10 +791,32 @@ fn map_task_once(
             cfg,
             Some(k),
         )?);
+        // Recognition reads a contact below its low threshold: a finger in a span-wm at both
+        // ends of a move keeps its feature above it, with the margin.
+        let span_floor = cfg.classes.map(|(low, _)| low * FEATURE_MARGIN);
         if k > 0 || !sign_resets.is_empty() {
             let target = initial_target;
             let goals = goals_for(&initial_params, |_| true, n1, cfg);
             let (s, r) = solve_to(&model, &target, &goals, &current, cfg, Some(k), Some(major))?;
+            // From the last waypoint (the previous primitive's end) to this start: the major
+            // finger's state is the same at both.
+            let start_floor =
+                span_floor.filter(|_| matches!(initial_params[major.index()], WmParams::Span(_)));
+            if let Some(last) = waypoints.last().map(|w| HandState {
+                angles: w.angles.clone(),
+                pen: current.pen,
+            }) {
+                for via in connect(&model, major, &last, &s, start_floor, cfg, k)? {
+                    push_waypoint(
+                        hand,
+                        &mut waypoints,
+                        via.angles,
+                        0.0,
+                        WaypointKind::Join,
+                        Some(k),
+                    );
+                }
+            }
             current = s;
             reports.push(r);
             push_waypoint(
@@ -894,7 +917,6 @@ fn map_task_once(
             }
         }
         // A crossover's major finger is in a span-wm all along; a detaching's changes type.
-        let span_floor = cfg.classes.map(|(low, _)| low * FEATURE_MARGIN);
         let forward_floor = span_floor.filter(|_| p.primitive() == Primitive::Crossover);
         for (m, progress) in &forward {
             let (target, goals) = target_at(m, *progress)?;
