@@ -3,7 +3,9 @@
 //! Exit statuses (documented in the README and `--help`):
 //! - 1: an operation failed (I/O on an output, a serial link, a controller that refused);
 //! - 2: the input was bad (malformed file, bad values); nothing was written;
-//! - 3: a plan's round-trip verification failed (see `regrasp plan --force`).
+//! - 3: a plan's round-trip verification failed (see `regrasp plan --force`);
+//! - 4, 5: `regrasp push --watch` saw a divergence, a stale servo (set by `commands::push`,
+//!   not through this type: the watch itself succeeded).
 
 use std::fmt;
 

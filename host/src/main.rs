@@ -28,7 +28,8 @@ The usual path:
   regrasp push hand.plan --port /dev/ttyUSB0 --start
 
 Exit status: 0 success; 1 an operation failed; 2 bad input (nothing written);
-3 a plan whose round trip diverged, or a simulated run that failed its checks.
+3 a plan whose round trip diverged, or a simulated run that failed its checks;
+4 push --watch saw the grasp diverge; 5 push --watch saw a servo stop answering.
 Each subcommand's --help says more."
 )]
 struct Cli {
