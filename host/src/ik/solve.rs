@@ -844,7 +844,7 @@ fn feature_rows(
             continue;
         };
         let scale = cells_now.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        if !(scale > 0.0) {
+        if scale == 0.0 {
             continue;
         }
         let mut grad = vec![0.0; n];
@@ -853,7 +853,7 @@ fn feature_rows(
                 .clone()
                 .map(|i| jac[(i, k)].abs())
                 .fold(0.0_f64, f64::max);
-            if !(col_max > 0.0) {
+            if col_max == 0.0 {
                 continue;
             }
             // A step that changes the block by at most 1e-3 of its largest cell.

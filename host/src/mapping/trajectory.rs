@@ -645,6 +645,21 @@ fn connect(
     }
 }
 
+/// Appends the states `connect` inserted before a move, as join waypoints of primitive `k`
+/// (untimed: the speed limits time them).
+fn push_vias(hand: &HandModel, waypoints: &mut Vec<Waypoint>, vias: Vec<HandState>, k: usize) {
+    for via in vias {
+        push_waypoint(
+            hand,
+            waypoints,
+            via.angles,
+            0.0,
+            WaypointKind::Join,
+            Some(k),
+        );
+    }
+}
+
 /// Appends a waypoint after the last one, its segment timed as the module docs say.
 fn push_waypoint(
     hand: &HandModel,
@@ -806,16 +821,12 @@ fn map_task_once(
                 angles: w.angles.clone(),
                 pen: current.pen,
             }) {
-                for via in connect(&model, major, &last, &s, start_floor, cfg, k)? {
-                    push_waypoint(
-                        hand,
-                        &mut waypoints,
-                        via.angles,
-                        0.0,
-                        WaypointKind::Join,
-                        Some(k),
-                    );
-                }
+                push_vias(
+                    hand,
+                    &mut waypoints,
+                    connect(&model, major, &last, &s, start_floor, cfg, k)?,
+                    k,
+                );
             }
             current = s;
             reports.push(r);
@@ -921,16 +932,12 @@ fn map_task_once(
         for (m, progress) in &forward {
             let (target, goals) = target_at(m, *progress)?;
             let (s, r) = solve_to(&model, &target, &goals, &current, cfg, Some(k), Some(major))?;
-            for via in connect(&model, major, &current, &s, forward_floor, cfg, k)? {
-                push_waypoint(
-                    hand,
-                    &mut waypoints,
-                    via.angles,
-                    0.0,
-                    WaypointKind::Join,
-                    Some(k),
-                );
-            }
+            push_vias(
+                hand,
+                &mut waypoints,
+                connect(&model, major, &current, &s, forward_floor, cfg, k)?,
+                k,
+            );
             current = s;
             reports.push(r);
             push_waypoint(
@@ -1043,16 +1050,12 @@ fn map_task_once(
             let mut previous: Option<&HandState> = back_states.last();
             for (n, s) in back_states.iter().rev().enumerate() {
                 if let Some(from) = previous.filter(|_| n > 0) {
-                    for via in connect(&model, major, from, s, forward_floor, cfg, k)? {
-                        push_waypoint(
-                            hand,
-                            &mut waypoints,
-                            via.angles,
-                            0.0,
-                            WaypointKind::Join,
-                            Some(k),
-                        );
-                    }
+                    push_vias(
+                        hand,
+                        &mut waypoints,
+                        connect(&model, major, from, s, forward_floor, cfg, k)?,
+                        k,
+                    );
                 }
                 push_waypoint(
                     hand,
@@ -1065,16 +1068,12 @@ fn map_task_once(
                 previous = Some(s);
             }
             if let Some(from) = back_states.first() {
-                for via in connect(&model, major, from, &final_state, forward_floor, cfg, k)? {
-                    push_waypoint(
-                        hand,
-                        &mut waypoints,
-                        via.angles,
-                        0.0,
-                        WaypointKind::Join,
-                        Some(k),
-                    );
-                }
+                push_vias(
+                    hand,
+                    &mut waypoints,
+                    connect(&model, major, from, &final_state, forward_floor, cfg, k)?,
+                    k,
+                );
             }
             push_waypoint(
                 hand,
