@@ -6,6 +6,7 @@
 pub mod intermediate;
 pub mod join;
 pub mod path;
+mod primitive;
 pub mod refine;
 pub mod roundtrip;
 pub mod select;

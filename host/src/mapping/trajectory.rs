@@ -37,18 +37,19 @@
 //! limits, and the limits are a box, so every point of every segment is inside them too.
 
 use regrasp_core::params::SynthError;
-use regrasp_core::taxonomy::{Finger, Primitive, Sign};
+use regrasp_core::taxonomy::{Finger, Sign};
 
-use super::intermediate::{major_sequence, minor_params, SequenceError};
-use super::join::JoinPath;
-use super::path::{JoinReport, PrimitiveMapping, Trajectory, WaypointKind};
-use super::solve::{as_array, goals_for, prefer_target_start, reset_signs, solve_to, synth_hand};
-use super::waypoints::{Phase, WaypointBuilder};
+use super::intermediate::SequenceError;
+use super::path::{StepReport, Trajectory, WaypointKind};
+use super::primitive::PrimitiveMapper;
+use super::solve::{as_array, goals_for, prefer_target_start, solve_to, synth_hand};
+use super::waypoints::WaypointBuilder;
+use crate::hand::pen::PenPose;
 use crate::hand::{HandModel, SignPattern};
 use crate::ik::postures::{find_sign_posture, map_posture, PostureSearch};
-use crate::ik::{Goals, HandState, IkConfig, IkError, Synthesis, TopologyError, TopologyModel};
+use crate::ik::{HandState, IkConfig, IkError, Synthesis, TopologyError, TopologyModel};
 use crate::mapping::join::JoinPlanner;
-use crate::task::{TaskModel, WmParams};
+use crate::task::{TaskModel, TaskPrimitive};
 
 /// The weight of each finger's total writhe in the mapping's IK objective
 /// ([`IkConfig::total_weight`]). Without it (0) the robot matches the target cells' shape
@@ -215,6 +216,61 @@ pub fn map_task(
     }
 }
 
+/// The first posture (step 1 of the module docs): the sign group's posture of the first
+/// primitive's initial state, each finger from it or from a searched posture nearer its
+/// target, solved toward the first skill parameters with the pen pose free.
+struct FirstPosture {
+    /// The solved posture.
+    state: HandState,
+    /// Where the solve put the pen, in the hand frame; it stays there for the whole task.
+    pen: PenPose,
+    /// The solve's report.
+    report: StepReport,
+}
+
+fn first_posture(
+    hand: &HandModel,
+    first: &TaskPrimitive,
+    (n1, n2): (usize, usize),
+    cfg: &MappingConfig,
+) -> Result<FirstPosture, MappingError> {
+    let signs = SignPattern::of_state(first.initial_state());
+    let start = match map_posture(hand, signs) {
+        Some(p) => p,
+        None => {
+            let model = TopologyModel::new(hand, n1, n2, hand.pen().nominal, false)?;
+            find_sign_posture(&model, signs, &cfg.ik.collision_bound, &cfg.search)
+                .map_err(|finger| MappingError::NoPosture {
+                    primitive: None,
+                    finger,
+                    sign: signs.sign(finger),
+                })?
+                .0
+        }
+    };
+    let free = TopologyModel::new(hand, n1, n2, start.pen, cfg.free_pen_pose)?;
+    let target = synth_hand(as_array(&first.skill.initial), n1, n2, &cfg.synthesis, None)?;
+    let mut start_state = start.state.clone();
+    let fixed = TopologyModel::new(hand, n1, n2, start.pen, false)?;
+    for f in Finger::ALL {
+        prefer_target_start(&fixed, &mut start_state, f, signs.sign(f), &target, cfg)?;
+    }
+    let goals = goals_for(&as_array(&first.skill.initial), |_| true, n1, cfg);
+    let (state, report) = solve_to(&free, &target, &goals, &start_state, cfg, None, None)?;
+    let pen = free.pen_pose(&state);
+    Ok(FirstPosture {
+        state: HandState {
+            angles: state.angles,
+            pen: [0.0; 6],
+        },
+        pen,
+        report,
+    })
+}
+
+/// One mapping of `task` with `cfg` (see [`map_task`] for the retry around it): the first
+/// posture, then each primitive from where the one before ended ([`PrimitiveMapper`]), with
+/// the demonstration's gaps as holds and a settling hold at the end.
 fn map_task_once(
     hand: &HandModel,
     task: &TaskModel,
@@ -222,309 +278,31 @@ fn map_task_once(
 ) -> Result<Trajectory, MappingError> {
     let (n1, n2) = (task.finger_segments, task.pen_segments);
     let first = task.primitives.first().ok_or(MappingError::NoPrimitives)?;
-
-    // --- step 1: the first posture, pen pose free ---
-    let signs0 = SignPattern::of_state(first.initial_state());
-    let start = match map_posture(hand, signs0) {
-        Some(p) => p,
-        None => {
-            let model = TopologyModel::new(hand, n1, n2, hand.pen().nominal, false)?;
-            find_sign_posture(&model, signs0, &cfg.ik.collision_bound, &cfg.search)
-                .map_err(|finger| MappingError::NoPosture {
-                    primitive: None,
-                    finger,
-                    sign: signs0.sign(finger),
-                })?
-                .0
-        }
-    };
-    let free = TopologyModel::new(hand, n1, n2, start.pen, cfg.free_pen_pose)?;
-    let target0 = synth_hand(as_array(&first.skill.initial), n1, n2, &cfg.synthesis, None)?;
-    // Each finger from the sign group's posture, or from a searched one nearer its target.
-    let mut start_state = start.state.clone();
-    let fixed = TopologyModel::new(hand, n1, n2, start.pen, false)?;
-    for f in Finger::ALL {
-        prefer_target_start(&fixed, &mut start_state, f, signs0.sign(f), &target0, cfg)?;
-    }
-    let goals0 = goals_for(&as_array(&first.skill.initial), |_| true, n1, cfg);
-    let (state0, initial) = solve_to(&free, &target0, &goals0, &start_state, cfg, None, None)?;
-    let pen = free.pen_pose(&state0);
+    let FirstPosture {
+        state: mut current,
+        pen,
+        report: initial,
+    } = first_posture(hand, first, (n1, n2), cfg)?;
     let model = TopologyModel::new(hand, n1, n2, pen, false)?;
-    let mut current = HandState {
-        angles: state0.angles,
-        pen: [0.0; 6],
-    };
 
     let mut waypoints = WaypointBuilder::new(hand, &model, cfg);
     waypoints.push(current.angles.clone(), 0.0, WaypointKind::Initial, None);
+    let mapper = PrimitiveMapper {
+        model: &model,
+        cfg,
+        segments: (n1, n2),
+    };
     let mut primitives = Vec::with_capacity(task.primitives.len());
     let mut previous_end = first.start;
-    let steps = cfg.steps_per_phase;
-
     for (k, p) in task.primitives.iter().enumerate() {
-        let mut reports = Vec::new();
-        let mut sign_resets = Vec::new();
-        // Gap: hold.
+        // A gap between primitives in the demonstration: hold.
         if let Some(period) = cfg.frame_period {
             if p.start > previous_end {
                 let hold = (p.start - previous_end) as f64 * period;
                 waypoints.push(current.angles.clone(), hold, WaypointKind::Hold, Some(k));
             }
         }
-        let first_waypoint = waypoints.len();
-        let total_segments = match p.primitive() {
-            Primitive::Crossover => 2 * (steps + 1) + 2,
-            _ => 2 * steps + 3,
-        };
-        let nominal = match cfg.frame_period {
-            Some(period) => {
-                (p.end.saturating_sub(p.start).max(1)) as f64 * period / total_segments as f64
-            }
-            None => cfg.step_duration,
-        };
-        let major = p.finger();
-        let phase = Phase {
-            index: k,
-            major,
-            nominal,
-        };
-        // The primitive's initial posture.
-        let signs_i = SignPattern::of_state(p.initial_state());
-        let initial_params = as_array(&p.skill.initial);
-        let final_params = as_array(&p.skill.final_);
-        let initial_target = synth_hand(initial_params, n1, n2, &cfg.synthesis, Some(k))?;
-        sign_resets.extend(reset_signs(
-            &model,
-            &mut current,
-            signs_i,
-            &initial_target,
-            cfg,
-            Some(k),
-        )?);
-        // Recognition reads a contact below its low threshold: a finger in a span-wm at both
-        // ends of a move keeps its feature above it, with the margin.
-        let span_floor = cfg.classes.map(|(low, _)| low * FEATURE_MARGIN);
-        if k > 0 || !sign_resets.is_empty() {
-            let goals = goals_for(&initial_params, |_| true, n1, cfg);
-            // From the last waypoint (the previous primitive's end) to this start: the major
-            // finger's state is the same at both.
-            let start_floor =
-                span_floor.filter(|_| matches!(initial_params[major.index()], WmParams::Span(_)));
-            let (s, r) = waypoints.solve_and_move(
-                &phase,
-                &current,
-                (&initial_target, &goals),
-                start_floor,
-                WaypointKind::PrimitiveStart,
-            )?;
-            current = s;
-            reports.push(r);
-        }
-
-        let seq = major_sequence(
-            p.primitive(),
-            &initial_params[major.index()],
-            &final_params[major.index()],
-            n1,
-            n2,
-            &cfg.synthesis,
-            steps,
-        )
-        .map_err(|source| MappingError::Sequence {
-            primitive: k,
-            source,
-        })?;
-        let cells = n1 * n2;
-        // An intermediate target, and the contact goals of the minor fingers in contact (the
-        // major finger is on its way between states: its matrix alone guides it).
-        type Target = (Vec<f64>, Goals);
-        let target_at = |major_matrix: &[f64], progress: f64| -> Result<Target, MappingError> {
-            let mut params = [initial_params[0]; 3];
-            for f in Finger::ALL {
-                params[f.index()] = minor_params(
-                    &initial_params[f.index()],
-                    &final_params[f.index()],
-                    progress,
-                );
-            }
-            let mut t = synth_hand(params, n1, n2, &cfg.synthesis, Some(k))?;
-            if let Some(block) = t.get_mut(major.index() * cells..(major.index() + 1) * cells) {
-                block.copy_from_slice(major_matrix);
-            }
-            // The major finger's state is fixed at the primitive's ends, and throughout a
-            // crossover (span-wm from S_i to S_m: only its sign changes, through the zero-wm;
-            // without the goal the IK let the rs303 middle graze the pen on its way, which
-            // recognition rightly read as an attaching and a detaching).
-            let major_fixed =
-                progress <= 0.0 || progress >= 1.0 || p.primitive() == Primitive::Crossover;
-            Ok((
-                t,
-                goals_for(&params, |f| f != major || major_fixed, n1, cfg),
-            ))
-        };
-        // Targets solved forward from the current posture, and (crossover, attaching) targets
-        // solved backward from the final posture, each with the minor fingers' progress.
-        let mut forward: Vec<(Vec<f64>, f64)> = Vec::new();
-        let mut backward: Vec<(Vec<f64>, f64)> = Vec::new();
-        match p.primitive() {
-            Primitive::Detaching => {
-                let nf = seq.forward.len().max(1) as f64;
-                for (i, m) in seq.forward.iter().enumerate() {
-                    forward.push((m.clone(), (i + 1) as f64 / nf));
-                }
-            }
-            Primitive::Crossover => {
-                let nf = seq.forward.len().max(1) as f64;
-                for (i, m) in seq.forward.iter().enumerate() {
-                    forward.push((m.clone(), 0.5 * (i + 1) as f64 / nf));
-                }
-                let nb = seq.backward.len().max(1) as f64;
-                for (i, m) in seq.backward.iter().enumerate() {
-                    backward.push((m.clone(), 1.0 - 0.5 * (i + 1) as f64 / nb));
-                }
-            }
-            Primitive::Attaching => {
-                // "The same algorithm as detaching, in the reversed direction": the detaching
-                // P_j -> S_i solved from the final contact posture, then run backward. Leaving
-                // a contact is what the IK does well (the finger starts where the writhe
-                // responds to it); approaching from afar is not (a far finger's Jacobian is
-                // small and its residual landscape flat).
-                let det = major_sequence(
-                    Primitive::Detaching,
-                    &final_params[major.index()],
-                    &initial_params[major.index()],
-                    n1,
-                    n2,
-                    &cfg.synthesis,
-                    steps,
-                )
-                .map_err(|source| MappingError::Sequence {
-                    primitive: k,
-                    source,
-                })?;
-                let nb = det.forward.len().max(1) as f64;
-                for (i, m) in det.forward.iter().enumerate() {
-                    backward.push((m.clone(), 1.0 - (i + 1) as f64 / nb));
-                }
-            }
-        }
-        // A crossover's major finger is in a span-wm all along; a detaching's changes type.
-        let forward_floor = span_floor.filter(|_| p.primitive() == Primitive::Crossover);
-        for (m, progress) in &forward {
-            let (target, goals) = target_at(m, *progress)?;
-            let (s, r) = waypoints.solve_and_move(
-                &phase,
-                &current,
-                (&target, &goals),
-                forward_floor,
-                WaypointKind::Step,
-            )?;
-            current = s;
-            reports.push(r);
-        }
-        let mut join = None;
-        if !backward.is_empty() {
-            // The final posture. A crossover's major finger comes from the final sign group's
-            // side; an attaching's from the start nearest its contact target.
-            let signs_f = SignPattern::of_state(p.final_state());
-            let mut fin = current.clone();
-            let target = synth_hand(final_params, n1, n2, &cfg.synthesis, Some(k))?;
-            if p.primitive() == Primitive::Crossover {
-                sign_resets.extend(reset_signs(
-                    &model,
-                    &mut fin,
-                    signs_f,
-                    &target,
-                    cfg,
-                    Some(k),
-                )?);
-            } else {
-                prefer_target_start(&model, &mut fin, major, signs_f.sign(major), &target, cfg)?;
-            }
-            let goals = goals_for(&final_params, |_| true, n1, cfg);
-            let (final_state, final_report) =
-                solve_to(&model, &target, &goals, &fin, cfg, Some(k), Some(major))?;
-            let mut back_states = Vec::with_capacity(backward.len());
-            let mut back = final_state.clone();
-            for (m, progress) in &backward {
-                let (target, goals) = target_at(m, *progress)?;
-                let (s, r) = solve_to(&model, &target, &goals, &back, cfg, Some(k), Some(major))?;
-                back = s.clone();
-                back_states.push(s);
-                reports.push(r);
-            }
-            // The final posture was solved from afar; the first backward solve from it may
-            // have found a contact posture the final solve missed (its feature goals keep the
-            // IK from crossing a ridge of the feature). Polish the final from there.
-            let (final_state, final_report) = match back_states.first() {
-                Some(near) if final_report.missed > 0 => {
-                    let (s2, r2) =
-                        solve_to(&model, &target, &goals, near, cfg, Some(k), Some(major))?;
-                    if r2.missed < final_report.missed {
-                        (s2, r2)
-                    } else {
-                        (final_state, final_report)
-                    }
-                }
-                _ => (final_state, final_report),
-            };
-            reports.push(final_report);
-            // The join: the current posture to the backward path's far end, around the pen;
-            // then the backward path run forward, each move checked as the forward steps are
-            // (the span floor again only for a crossover: an attaching's major finger turns to
-            // a contact somewhere along it), and the final posture.
-            let mut back_path = back_states.iter().rev();
-            if let Some(meet) = back_path.next() {
-                let planned = waypoints.plan_move(&phase, &current, meet, span_floor)?;
-                let inserted = match &planned.path {
-                    JoinPath::Straight => Vec::new(),
-                    JoinPath::Planned(states) => states.clone(),
-                    JoinPath::NotFound => {
-                        return Err(MappingError::JoinBlocked {
-                            primitive: k,
-                            straight_ratio: planned.straight_ratio,
-                        })
-                    }
-                };
-                let max_joint_change = current
-                    .angles
-                    .iter()
-                    .zip(&meet.angles)
-                    .map(|(a, b)| (b - a).abs())
-                    .fold(0.0, f64::max);
-                for s in &inserted {
-                    waypoints.push(s.angles.clone(), 0.0, WaypointKind::Join, Some(k));
-                }
-                join = Some(JoinReport {
-                    straight_ratio: planned.straight_ratio,
-                    path_ratio: planned.path_ratio,
-                    inserted: inserted.len(),
-                    nodes: planned.nodes,
-                    max_joint_change,
-                });
-                waypoints.push(meet.angles.clone(), nominal, WaypointKind::Step, Some(k));
-            }
-            for s in back_path {
-                waypoints.move_to(&phase, s, forward_floor, WaypointKind::Step)?;
-            }
-            waypoints.move_to(
-                &phase,
-                &final_state,
-                forward_floor,
-                WaypointKind::PrimitiveEnd,
-            )?;
-            current = final_state;
-        }
-        primitives.push(PrimitiveMapping {
-            index: k,
-            primitive: p.primitive(),
-            finger: major,
-            first_waypoint,
-            last_waypoint: waypoints.len().saturating_sub(1),
-            steps: reports,
-            join,
-            sign_resets,
-        });
+        primitives.push(mapper.map(&mut waypoints, &mut current, k, p)?);
         previous_end = p.end;
     }
     // Settle: hold the last posture long enough for the servos to arrive and for the last

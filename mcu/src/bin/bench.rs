@@ -22,6 +22,7 @@ use cortex_m_rt::entry;
 use regrasp_core::feature::contact_feature;
 use regrasp_core::fit::{fit_gaussian, FitConfig, Gaussian2d};
 use regrasp_core::gli::segment_gli;
+use regrasp_core::playback::Interpolation;
 use regrasp_core::segment::{Hysteresis, Thresholds};
 use regrasp_core::writhe::{total_writhe, writhe_matrix_into, MatrixView};
 use regrasp_core::Vec3;
@@ -173,6 +174,91 @@ fn monitor_case(
         acc
     });
     report::bench(name, n / 4);
+}
+
+/// Playback ticks of the bench plan.
+const PLAYBACK_TICKS: u32 = 400;
+/// Ticks between the bench plan's keyframes: the host's plan compiler puts one every ~2 ticks
+/// on the example plan (501 keyframes in 1,000 ticks), so a new segment starts every other tick.
+const PLAYBACK_KEYFRAME_EVERY: u32 = 2;
+/// Keyframes of the bench plan.
+const PLAYBACK_KEYFRAMES: usize = (PLAYBACK_TICKS / PLAYBACK_KEYFRAME_EVERY) as usize + 1;
+
+/// Joint `joint`'s bench position at `tick`: a triangle wave of 900 units, a different period
+/// per joint (so tangents are zero at some keyframes and not at others), every fifth joint
+/// holding still for half of each period (flat segments: zero tangents).
+fn playback_position(joint: usize, tick: u32) -> i16 {
+    let period = 100 + 7 * joint as u32;
+    let phase = tick % period;
+    let half = period / 2;
+    let ramp = if phase < half { phase } else { period - phase };
+    let value = (1800 * ramp / half) as i32 - 900;
+    let value = if joint % 5 == 4 && phase >= half { 0 } else { value };
+    i16::try_from(value).unwrap_or(0)
+}
+
+/// One playback run of a 20-joint plan through the controller's own player and plan decoder
+/// (`Player::step` over a `PlanSource`, what `Controller::step` does each tick): mean and max
+/// instructions per tick.
+fn playback_case(clock: &board::Clock, cal: &Calibration, name: &str, interpolation: Interpolation) {
+    use regrasp_core::playback::{JointLimits, Keyframe, Player, MAX_JOINTS};
+    use regrasp_protocol::plan::{encode_plan, JointSpec, KeyframeCursor, PlanSpec, PlanView};
+    let limits = JointLimits {
+        min: -1500,
+        max: 1500,
+        max_speed: 6000,
+    };
+    let joints: [JointSpec; MAX_JOINTS] = core::array::from_fn(|j| JointSpec {
+        servo_id: j as u8 + 1,
+        limits,
+    });
+    let keyframes: [Keyframe; PLAYBACK_KEYFRAMES] = core::array::from_fn(|k| {
+        let tick = k as u32 * PLAYBACK_KEYFRAME_EVERY;
+        Keyframe {
+            tick,
+            positions: core::array::from_fn(|j| playback_position(j, tick)),
+        }
+    });
+    let spec = PlanSpec {
+        plan_id: 1,
+        tick_hz: 100,
+        interpolation,
+        joints: &joints,
+    };
+    let mut bytes = [0u8; 12 * 1024];
+    let Ok(len) = encode_plan(&spec, &keyframes, &[], &mut bytes) else {
+        board::exit(Outcome::Failure)
+    };
+    let Ok(view) = PlanView::parse(bytes.get(..len).unwrap_or(&[])) else {
+        board::exit(Outcome::Failure)
+    };
+    let Ok(mut player) = Player::new(view.header.plan_info()) else {
+        board::exit(Outcome::Failure)
+    };
+    let mut cursor = KeyframeCursor::new();
+    let mut source = view.source(&mut cursor);
+    let start = keyframes[0].positions;
+    if player.arm(&start[..MAX_JOINTS]).is_err() || player.start(&mut source, 0).is_err() {
+        board::exit(Outcome::Failure)
+    }
+    let (mut total, mut max) = (0u64, 0u64);
+    let mut moved = 0i32;
+    for now in 1..=PLAYBACK_TICKS {
+        let (n, step) = cal.count(clock, || player.step(&mut source, black_box(now)));
+        moved = moved.wrapping_add(i32::from(step.goals().first().copied().unwrap_or(0)));
+        total += n;
+        max = max.max(n);
+    }
+    black_box(moved);
+    line(format_args!(
+        "info: {name}: {len} plan bytes, {PLAYBACK_KEYFRAMES} keyframes, ended {}",
+        player.state().name()
+    ));
+    for (suffix, instructions) in [("mean", total / u64::from(PLAYBACK_TICKS)), ("max", max)] {
+        let mut label = Line::<64>::new();
+        let _ = write!(label, "{name}_{suffix}");
+        report::bench(core::str::from_utf8(label.as_bytes()).unwrap_or(name), instructions);
+    }
 }
 
 fn monitor_benches(clock: &board::Clock, cal: &Calibration) {
@@ -392,6 +478,10 @@ fn main() -> ! {
 
     // --- the execution monitor's step on the default hand (rs303-20dof) ---
     monitor_benches(clock, &cal);
+
+    // --- the playback tick, 20 joints, a keyframe every other tick ---
+    playback_case(clock, &cal, "playback_tick_20_joints_pchip", Interpolation::MonotoneCubic);
+    playback_case(clock, &cal, "playback_tick_20_joints_linear", Interpolation::Linear);
 
     // --- the float functions underneath (libm, in software: see mcu/README.md) ---
     let args = black_box([0.375f32, 1.25, 2.5, 0.0625, 3.0, 0.875, 1.5, 0.125]);
