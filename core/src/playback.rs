@@ -2,10 +2,12 @@
 //!
 //! The same [`Player`] runs on the servo controller (fed from the plan store) and on the host
 //! (`regrasp simulate`), so the host's simulation *is* what the controller will send. For that
-//! to hold bit for bit, playback computes in integers only: positions are servo units
-//! (0.1 degree, `i16`), time is plan ticks (`u32`), interpolation is fixed point in `i64`
-//! (tangents once per segment in `i128`). No float, no clock: the caller passes the tick count
-//! `now` to every call.
+//! to hold bit for bit, playback computes in integers wherever it can: positions are servo
+//! units (0.1 degree, `i16`), time is plan ticks (`u32`), interpolation is fixed point (32-bit
+//! products into 64-bit sums, one basis per tick for all joints). The one exception is a
+//! pchip tangent, once per joint and keyframe: `f32` with `+`, `*` and `/` only, which IEEE 754
+//! rounds identically on the host and on the controller's FPU (see `pchip_slope`). No clock:
+//! the caller passes the tick count `now` to every call.
 //!
 //! # States
 //!
@@ -464,16 +466,19 @@ const S_SHIFT: u32 = 24;
 const M_SHIFT: u32 = 8;
 
 /// The segment being played: keyframes `index ..= index + 2` (the one before was only needed
-/// for the start tangent) and the Hermite tangents
-/// (multiplied by the segment length, in Q8 servo units) at both ends.
+/// for the start tangent), the pchip tangent at its end in servo units per tick (kept so that
+/// the next segment starts with it instead of computing it again), and the Hermite tangents
+/// at both ends multiplied by the segment length, in Q8 servo units, as interpolation uses
+/// them.
 #[derive(Clone, Copy, Debug)]
 struct Segment {
     index: u16,
     start: Keyframe,
     end: Option<Keyframe>,
     next: Option<Keyframe>,
-    tangent_start: [i64; MAX_JOINTS],
-    tangent_end: [i64; MAX_JOINTS],
+    slope_end: [f32; MAX_JOINTS],
+    tangent_start: [i32; MAX_JOINTS],
+    tangent_end: [i32; MAX_JOINTS],
 }
 
 /// The playback state machine (see the module documentation).
@@ -581,9 +586,7 @@ impl Player {
                 state: self.state,
             });
         }
-        let segment = self
-            .load_segment(source, 0, None)
-            .map_err(PlaybackError::Fault)?;
+        let segment = self.load_segment(source, 0).map_err(PlaybackError::Fault)?;
         self.plan_tick = segment.start.tick;
         self.segment = Some(segment);
         self.last_now = now;
@@ -687,7 +690,7 @@ impl Player {
         rate_limited: &mut u32,
         clamped: &mut u32,
     ) {
-        let Some(mut seg) = self.segment else {
+        let Some(seg) = self.segment.as_mut() else {
             return;
         };
         let last_tick = self.plan_tick.saturating_add(elapsed);
@@ -696,15 +699,10 @@ impl Player {
             if last_tick < end.tick {
                 break;
             }
-            let index = seg.index.saturating_add(1);
-            match self.load_segment(source, index, Some(&seg)) {
-                Ok(next) => seg = next,
-                Err(fault) => {
-                    self.segment = Some(seg);
-                    self.fault = Some(fault);
-                    self.state = PlayState::Faulted;
-                    return;
-                }
+            if let Err(fault) = advance_segment(&self.info, source, seg) {
+                self.fault = Some(fault);
+                self.state = PlayState::Faulted;
+                return;
             }
         }
         // Past the last keyframe the clock stops there: the plan is over once the goals
@@ -713,10 +711,11 @@ impl Player {
             Some(_) => last_tick,
             None => seg.start.tick,
         };
-        let target = self.interpolate(&seg, self.plan_tick);
-        self.segment = Some(seg);
+        let target = interpolate(&self.info, seg, self.plan_tick);
+        let finishing = seg.end.is_none();
+        let last = seg.start.positions;
         self.move_toward(&target, elapsed, rate_limited, clamped);
-        if seg.end.is_none() && self.at(&seg.start.positions) {
+        if finishing && self.at(&last) {
             self.state = PlayState::Finished;
         }
     }
@@ -742,12 +741,13 @@ impl Player {
         if elapsed == 0 {
             return;
         }
-        let info = self.info;
+        let hz = u32::from(self.info.tick_hz.max(1));
+        let limits = self.info.joint_limits();
         for (joint, ((c, &t), lim)) in self
             .commanded
             .iter_mut()
             .zip(target)
-            .zip(info.joint_limits())
+            .zip(limits)
             .enumerate()
         {
             let bit = 1u32 << joint;
@@ -755,51 +755,37 @@ impl Player {
             if bounded != t {
                 *clamped |= bit;
             }
-            let max_move = i64::from(info.max_step(joint)) * i64::from(elapsed);
-            let want = i64::from(bounded) - i64::from(*c);
+            // No move within i16 is longer than 65535 units, so the product saturates there.
+            let per_tick = u32::from(lim.max_speed) / hz;
+            let max_move =
+                i32::try_from(per_tick.saturating_mul(elapsed).min(0xFFFF)).unwrap_or(0xFFFF);
+            let want = i32::from(bounded) - i32::from(*c);
             let moved = want.clamp(-max_move, max_move);
             if moved != want {
                 *rate_limited |= bit;
             }
             // `c + moved` lies between `c` and `bounded`, both i16 within the limits.
-            let next = (i64::from(*c) + moved).clamp(i64::from(lim.min), i64::from(lim.max));
+            let next = (i32::from(*c) + moved).clamp(i32::from(lim.min), i32::from(lim.max));
             *c = i16::try_from(next).unwrap_or(*c);
         }
     }
 
-    /// Reads the window of keyframes around segment `index` (reusing what `previous`, the
-    /// segment before it, already holds) and computes its tangents.
+    /// Reads the window of keyframes around segment `index` from the source (the start of a
+    /// run; playing on, [`advance_segment`] reuses what the window already holds) and
+    /// computes its tangents.
     fn load_segment<S: KeyframeSource + ?Sized>(
         &self,
         source: &mut S,
         index: u16,
-        previous: Option<&Segment>,
     ) -> Result<Segment, PlaybackFault> {
         let count = self.info.keyframe_count;
-        let mut fetch = |i: u16| -> Result<Option<Keyframe>, PlaybackFault> {
-            if i >= count {
-                Ok(None)
-            } else {
-                source
-                    .keyframe(i)
-                    .map(Some)
-                    .ok_or(PlaybackFault::KeyframeMissing { index: i })
-            }
+        let mut fetch = |i: u16| fetch_keyframe(source, count, i);
+        let prev = match index.checked_sub(1) {
+            Some(i) => fetch(i)?,
+            None => None,
         };
-        let (prev, start, end) = match previous {
-            Some(p) if p.index.checked_add(1) == Some(index) => match p.end {
-                Some(start) => (Some(p.start), start, p.next),
-                None => return Err(PlaybackFault::KeyframeMissing { index }),
-            },
-            _ => {
-                let prev = match index.checked_sub(1) {
-                    Some(i) => fetch(i)?,
-                    None => None,
-                };
-                let start = fetch(index)?.ok_or(PlaybackFault::KeyframeMissing { index })?;
-                (prev, start, fetch(index.saturating_add(1))?)
-            }
-        };
+        let start = fetch(index)?.ok_or(PlaybackFault::KeyframeMissing { index })?;
+        let end = fetch(index.saturating_add(1))?;
         let next = match (end, index.checked_add(2)) {
             (Some(_), Some(i)) => fetch(i)?,
             _ => None,
@@ -809,12 +795,10 @@ impl Player {
         let mut last: Option<Tick> = None;
         for (offset, kf) in (0u16..).zip(window) {
             if let Some(kf) = kf {
-                if let Some(t) = last {
-                    if kf.tick <= t {
-                        return Err(PlaybackFault::KeyframeTimeNotIncreasing {
-                            index: index.saturating_add(offset).saturating_sub(1),
-                        });
-                    }
+                if last.is_some_and(|t| kf.tick <= t) {
+                    return Err(PlaybackFault::KeyframeTimeNotIncreasing {
+                        index: index.saturating_add(offset).saturating_sub(1),
+                    });
                 }
                 last = Some(kf.tick);
             }
@@ -824,132 +808,269 @@ impl Player {
             start,
             end,
             next,
+            slope_end: [0.0; MAX_JOINTS],
             tangent_start: [0; MAX_JOINTS],
             tangent_end: [0; MAX_JOINTS],
         };
         if self.info.interpolation == Interpolation::MonotoneCubic {
-            if let Some(end) = end {
-                let h = i128::from(end.tick - start.tick);
-                for joint in 0..usize::from(self.info.joint_count).min(MAX_JOINTS) {
-                    let p = |kf: &Keyframe| kf.positions.get(joint).copied().unwrap_or(0);
-                    let m0 = prev.map_or(0, |pk| {
-                        pchip_tangent_scaled(
-                            pk.tick,
-                            p(&pk),
-                            start.tick,
-                            p(&start),
-                            end.tick,
-                            p(&end),
-                            h,
-                        )
-                    });
-                    let m1 = next.map_or(0, |nk| {
-                        pchip_tangent_scaled(
-                            start.tick,
-                            p(&start),
-                            end.tick,
-                            p(&end),
-                            nk.tick,
-                            p(&nk),
-                            h,
-                        )
-                    });
-                    if let Some(slot) = segment.tangent_start.get_mut(joint) {
-                        *slot = m0;
-                    }
-                    if let Some(slot) = segment.tangent_end.get_mut(joint) {
-                        *slot = m1;
-                    }
-                }
-            }
+            let joints = usize::from(self.info.joint_count).min(MAX_JOINTS);
+            let start_slopes: [f32; MAX_JOINTS] = core::array::from_fn(|joint| match prev {
+                Some(p) if joint < joints => slope_at(&p, &start, end.as_ref(), joint),
+                _ => 0.0,
+            });
+            set_tangents(&mut segment, &start_slopes, joints);
         }
         Ok(segment)
     }
-
-    /// The plan's (unclamped) position of every joint at plan time `t` within `seg`.
-    fn interpolate(&self, seg: &Segment, t: Tick) -> [i16; MAX_JOINTS] {
-        let Some(end) = seg.end else {
-            return seg.start.positions;
-        };
-        let h = i64::from(end.tick - seg.start.tick);
-        let u = i64::from(t.saturating_sub(seg.start.tick)).min(h);
-        let mut out = seg.start.positions;
-        let n = usize::from(self.info.joint_count).min(MAX_JOINTS);
-        for (joint, slot) in out.iter_mut().enumerate().take(n) {
-            let p0 = i64::from(seg.start.positions.get(joint).copied().unwrap_or(0));
-            let p1 = i64::from(end.positions.get(joint).copied().unwrap_or(0));
-            let delta = p1 - p0;
-            let value = match self.info.interpolation {
-                Interpolation::Linear => p0 + (2 * delta * u + h).div_euclid(2 * h),
-                Interpolation::MonotoneCubic => {
-                    let m0 = seg.tangent_start.get(joint).copied().unwrap_or(0);
-                    let m1 = seg.tangent_end.get(joint).copied().unwrap_or(0);
-                    p0 + hermite_offset(delta, m0, m1, u, h)
-                }
-            };
-            let value = value.clamp(p0.min(p1), p0.max(p1));
-            *slot = i16::try_from(value).unwrap_or(*slot);
-        }
-        out
-    }
 }
 
-/// The pchip (Fritsch-Butland) tangent at the middle keyframe `(t1, p1)` of three, multiplied
-/// by `scale` ticks and in Q8 servo units: 0 where the slopes on either side differ in sign or
-/// one is flat, else the weighted harmonic mean `3 (h0 + h1) / ((2 h1 + h0) / d0 + (h1 + 2 h0)
-/// / d1)` of the slopes `d0`, `d1`. Rounded to nearest; `|result| <= 3 * min(|d0|, |d1|) *
-/// scale * 256`, which keeps the cubic monotone.
-fn pchip_tangent_scaled(
-    t0: Tick,
-    p0: i16,
-    t1: Tick,
-    p1: i16,
-    t2: Tick,
-    p2: i16,
-    scale: i128,
-) -> i64 {
-    let h0 = i128::from(t1.wrapping_sub(t0));
-    let h1 = i128::from(t2.wrapping_sub(t1));
-    let d0 = i128::from(p1) - i128::from(p0);
-    let d1 = i128::from(p2) - i128::from(p1);
-    if h0 <= 0 || h1 <= 0 || d0 == 0 || d1 == 0 || (d0 > 0) != (d1 > 0) {
-        return 0;
-    }
-    // m = 3 (h0 + h1) d0 d1 / ((2 h1 + h0) h0 d1 + (h1 + 2 h0) h1 d0), in units per tick.
-    let num = 3 * (h0 + h1) * d0 * d1 * scale * (1 << M_SHIFT);
-    let den = (2 * h1 + h0) * h0 * d1 + (h1 + 2 * h0) * h1 * d0;
-    if den == 0 {
-        return 0;
-    }
-    let rounded = round_div_i128(num, den);
-    i64::try_from(rounded).unwrap_or(0)
-}
-
-/// `round(num / den)` for `den != 0`, halves away from zero.
-fn round_div_i128(num: i128, den: i128) -> i128 {
-    let (num, den) = if den < 0 { (-num, -den) } else { (num, den) };
-    if num >= 0 {
-        (num + den / 2) / den
+/// Keyframe `index` of a plan of `count` (`None` past the end), or the fault of a source that
+/// cannot give it.
+fn fetch_keyframe<S: KeyframeSource + ?Sized>(
+    source: &mut S,
+    count: u16,
+    index: u16,
+) -> Result<Option<Keyframe>, PlaybackFault> {
+    if index >= count {
+        Ok(None)
     } else {
-        -((-num + den / 2) / den)
+        source
+            .keyframe(index)
+            .map(Some)
+            .ok_or(PlaybackFault::KeyframeMissing { index })
     }
 }
 
-/// The cubic Hermite offset from `p0` at `u` ticks into a segment of `h` ticks with end
-/// difference `delta` and tangents `m0`, `m1` (times `h`, Q8 units):
-/// `(3s^2 - 2s^3) delta + (s^3 - 2s^2 + s) m0 + (s^3 - s^2) m1`, `s = u / h` in Q24.
-fn hermite_offset(delta: i64, m0: i64, m1: i64, u: i64, h: i64) -> i64 {
-    if h <= 0 {
-        return 0;
+/// Moves `seg` on to the next segment in place: its end becomes the start, one keyframe more
+/// is read (the only one the window lacks), and the start tangents are the end tangents the
+/// segment before already computed. On a fault `seg` is left as it was.
+fn advance_segment<S: KeyframeSource + ?Sized>(
+    info: &PlanInfo,
+    source: &mut S,
+    seg: &mut Segment,
+) -> Result<(), PlaybackFault> {
+    let index = seg.index.saturating_add(1);
+    let Some(start) = seg.end else {
+        return Err(PlaybackFault::KeyframeMissing { index });
+    };
+    let end = seg.next;
+    let next = match (end, index.checked_add(2)) {
+        (Some(_), Some(i)) => fetch_keyframe(source, info.keyframe_count, i)?,
+        _ => None,
+    };
+    if let (Some(e), Some(n)) = (end, next) {
+        if n.tick <= e.tick {
+            return Err(PlaybackFault::KeyframeTimeNotIncreasing {
+                index: index.saturating_add(2),
+            });
+        }
     }
-    let s = (u << S_SHIFT) / h;
-    let s2 = (s * s) >> S_SHIFT;
-    let s3 = (s2 * s) >> S_SHIFT;
-    let h01 = 3 * s2 - 2 * s3;
-    let h10 = s3 - 2 * s2 + s;
-    let h11 = s3 - s2;
-    // Q24 * Q8 = Q32.
-    let total = h01 * delta * (1 << M_SHIFT) + h10 * m0 + h11 * m1;
-    let half = 1i64 << (S_SHIFT + M_SHIFT - 1);
-    (total + half) >> (S_SHIFT + M_SHIFT)
+    let start_slopes = seg.slope_end;
+    seg.index = index;
+    seg.start = start;
+    seg.end = end;
+    seg.next = next;
+    if info.interpolation == Interpolation::MonotoneCubic {
+        set_tangents(
+            seg,
+            &start_slopes,
+            usize::from(info.joint_count).min(MAX_JOINTS),
+        );
+    }
+    Ok(())
+}
+
+/// The pchip tangent at `mid`, the keyframe between `before` and `after` (0 at the plan's last
+/// keyframe, where `after` is `None`), for `joint`, in servo units per tick.
+fn slope_at(before: &Keyframe, mid: &Keyframe, after: Option<&Keyframe>, joint: usize) -> f32 {
+    let Some(after) = after else {
+        return 0.0;
+    };
+    let p = |kf: &Keyframe| i32::from(kf.positions.get(joint).copied().unwrap_or(0));
+    pchip_slope(
+        mid.tick.wrapping_sub(before.tick),
+        p(mid) - p(before),
+        after.tick.wrapping_sub(mid.tick),
+        p(after) - p(mid),
+    )
+}
+
+/// Sets `seg`'s end slopes from its window and both scaled tangents of joints `0..joints`,
+/// with `start_slopes` the pchip tangents at its start.
+fn set_tangents(seg: &mut Segment, start_slopes: &[f32; MAX_JOINTS], joints: usize) {
+    let Some(end) = seg.end else {
+        seg.slope_end = [0.0; MAX_JOINTS];
+        seg.tangent_start = [0; MAX_JOINTS];
+        seg.tangent_end = [0; MAX_JOINTS];
+        return;
+    };
+    let h = end.tick.wrapping_sub(seg.start.tick);
+    for joint in 0..joints {
+        let slope_end = slope_at(&seg.start, &end, seg.next.as_ref(), joint);
+        let p = |kf: &Keyframe| i32::from(kf.positions.get(joint).copied().unwrap_or(0));
+        let delta = p(&end) - p(&seg.start);
+        let slope_start = start_slopes.get(joint).copied().unwrap_or(0.0);
+        if let Some(slot) = seg.slope_end.get_mut(joint) {
+            *slot = slope_end;
+        }
+        if let Some(slot) = seg.tangent_start.get_mut(joint) {
+            *slot = scaled_tangent(slope_start, h, delta);
+        }
+        if let Some(slot) = seg.tangent_end.get_mut(joint) {
+            *slot = scaled_tangent(slope_end, h, delta);
+        }
+    }
+}
+
+/// The plan's (unclamped) position of every joint at plan time `t` within `seg`.
+fn interpolate(info: &PlanInfo, seg: &Segment, t: Tick) -> [i16; MAX_JOINTS] {
+    let mut out = seg.start.positions;
+    let Some(end) = seg.end else {
+        return out;
+    };
+    let h = end.tick.wrapping_sub(seg.start.tick).max(1);
+    let u = t.saturating_sub(seg.start.tick).min(h);
+    let n = usize::from(info.joint_count).min(MAX_JOINTS);
+    let joints = out
+        .iter_mut()
+        .zip(&end.positions)
+        .zip(seg.tangent_start.iter().zip(&seg.tangent_end))
+        .take(n);
+    match info.interpolation {
+        Interpolation::Linear => {
+            let ratio = LinearRatio::new(u, h);
+            for ((slot, &p1), _) in joints {
+                let p0 = i32::from(*slot);
+                let value = p0 + ratio.of(i32::from(p1) - p0);
+                *slot = clamp_between(value, p0, i32::from(p1));
+            }
+        }
+        Interpolation::MonotoneCubic => {
+            let basis = HermiteBasis::at(u, h);
+            for ((slot, &p1), (&m0, &m1)) in joints {
+                let p0 = i32::from(*slot);
+                let value = p0 + basis.offset(i32::from(p1) - p0, m0, m1);
+                *slot = clamp_between(value, p0, i32::from(p1));
+            }
+        }
+    }
+    out
+}
+
+/// `value` clamped between the segment's end values `p0` and `p1` (both `i16`).
+fn clamp_between(value: i32, p0: i32, p1: i32) -> i16 {
+    let v = value.clamp(p0.min(p1), p0.max(p1));
+    i16::try_from(v).unwrap_or(0)
+}
+
+/// `round(delta * u / h)` (halves up) for every joint of one tick: the quotient by `2 h` is
+/// done in 32 bits (one hardware divide on the Cortex-M4) whenever `2 |delta| u + h` fits,
+/// which holds for any segment shorter than 2^14 ticks, and in 64 bits otherwise.
+#[derive(Clone, Copy)]
+struct LinearRatio {
+    u: i64,
+    h: i64,
+    /// `u` and `2 h` when `2 * 65535 * u + h` fits in an `i32`.
+    narrow: Option<(i32, i32)>,
+}
+
+impl LinearRatio {
+    fn new(u: Tick, h: Tick) -> Self {
+        let (u, h) = (i64::from(u), i64::from(h.max(1)));
+        let fits = 2 * 0xFFFF * u + h <= i64::from(i32::MAX) && 2 * h <= i64::from(i32::MAX);
+        let narrow = fits.then(|| (u as i32, 2 * h as i32));
+        Self { u, h, narrow }
+    }
+
+    /// `round(delta * u / h)` for `|delta| <= 65535`.
+    fn of(self, delta: i32) -> i32 {
+        match self.narrow {
+            Some((u, two_h)) => (2 * delta * u + two_h / 2).div_euclid(two_h),
+            None => {
+                let q = (2 * i64::from(delta) * self.u + self.h).div_euclid(2 * self.h);
+                i32::try_from(q).unwrap_or(0)
+            }
+        }
+    }
+}
+
+/// The cubic Hermite basis at `u` ticks into a segment of `h`, in Q24: the same for every
+/// joint of one tick, so it is computed once per tick.
+#[derive(Clone, Copy)]
+struct HermiteBasis {
+    /// `3s^2 - 2s^3`, the weight of the end difference.
+    h01: i32,
+    /// `s^3 - 2s^2 + s`, the weight of the start tangent.
+    h10: i32,
+    /// `s^3 - s^2`, the weight of the end tangent.
+    h11: i32,
+}
+
+impl HermiteBasis {
+    fn at(u: Tick, h: Tick) -> Self {
+        let h = h.max(1);
+        let u = u.min(h);
+        // s = u / h in Q24, at most 2^24; a 32-bit divide when u << 24 fits in 32 bits.
+        let s = if u < (1 << (32 - S_SHIFT)) {
+            (u << S_SHIFT) / h
+        } else {
+            u32::try_from((u64::from(u) << S_SHIFT) / u64::from(h)).unwrap_or(1 << S_SHIFT)
+        };
+        let s = u64::from(s);
+        let s2 = (s * s) >> S_SHIFT;
+        let s3 = (s2 * s) >> S_SHIFT;
+        let q24 = |v: u64| i32::try_from(v).unwrap_or(0);
+        let (s, s2, s3) = (q24(s), q24(s2), q24(s3));
+        Self {
+            h01: 3 * s2 - 2 * s3,
+            h10: s3 - 2 * s2 + s,
+            h11: s3 - s2,
+        }
+    }
+
+    /// The offset from `p0` for end difference `delta` and tangents `m0`, `m1` (times `h`,
+    /// Q8), rounded to nearest: `h01 delta + h10 m0 + h11 m1`, three 32 x 32 -> 64 bit
+    /// products.
+    fn offset(self, delta: i32, m0: i32, m1: i32) -> i32 {
+        // Q24 * Q8 = Q32.
+        let total = i64::from(self.h01) * i64::from(delta << M_SHIFT)
+            + i64::from(self.h10) * i64::from(m0)
+            + i64::from(self.h11) * i64::from(m1);
+        let half = 1i64 << (S_SHIFT + M_SHIFT - 1);
+        i32::try_from((total + half) >> (S_SHIFT + M_SHIFT)).unwrap_or(0)
+    }
+}
+
+/// The pchip (Fritsch-Butland) tangent at the middle of three keyframes `h0` and `h1` ticks
+/// apart whose positions differ by `d0` and `d1`, in servo units per tick: 0 where the slopes
+/// on either side differ in sign or one is flat, else the weighted harmonic mean
+/// `3 (h0 + h1) d0 d1 / ((2 h1 + h0) h0 d1 + (h1 + 2 h0) h1 d0)` of the slopes `d0 / h0` and
+/// `d1 / h1`, whose magnitude is at most three times the smaller one.
+///
+/// In `f32`, with `+`, `*` and `/` only: IEEE 754 rounds each of them exactly the same way on
+/// the host and on the Cortex-M4F's FPU (single precision in hardware), and Rust never fuses
+/// them, so the controller and the host's simulation get the same bits. The exact rational in
+/// `i128` it replaces cost about 700 instructions per tangent on the controller (software
+/// 128-bit division), two per joint and segment.
+fn pchip_slope(h0: Tick, d0: i32, h1: Tick, d1: i32) -> f32 {
+    if h0 == 0 || h1 == 0 || d0 == 0 || d1 == 0 || (d0 > 0) != (d1 > 0) {
+        return 0.0;
+    }
+    let (h0, h1) = (h0 as f32, h1 as f32);
+    let (d0, d1) = (d0 as f32, d1 as f32);
+    let num = 3.0 * (h0 + h1) * d0 * d1;
+    let den = (2.0 * h1 + h0) * h0 * d1 + (h1 + 2.0 * h0) * h1 * d0;
+    num / den
+}
+
+/// A tangent of `slope` units per tick at one end of a segment of `h` ticks and end
+/// difference `delta`, times `h`, in Q8 units, rounded to nearest and bounded by
+/// `3 |delta|` (the bound pchip's tangents meet, which keeps the cubic monotone and the
+/// value within 26 bits).
+fn scaled_tangent(slope: f32, h: Tick, delta: i32) -> i32 {
+    let bound = (3 * delta.saturating_abs().min(0xFFFF)) << M_SHIFT;
+    let x = slope * h as f32 * (1u32 << M_SHIFT) as f32;
+    let rounded = if x >= 0.0 { x + 0.5 } else { x - 0.5 };
+    // `as` saturates (and maps NaN to 0): the clamp then bounds it.
+    (rounded as i32).clamp(-bound, bound)
 }

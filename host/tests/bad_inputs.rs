@@ -1325,3 +1325,43 @@ fn an_interrupted_command_leaves_neither_its_temporary_file_nor_its_output() {
         assert!(left.is_empty(), "SIG{signal} left {left:?}");
     }
 }
+
+#[test]
+fn a_disk_that_fills_midway_keeps_the_old_outputs_and_leaves_no_partial_file() {
+    // A write that fails part way through a regular file, as on a full disk: the shell's file
+    // size limit (`ulimit -f`, with SIGXFSZ ignored so the write returns EFBIG instead of
+    // killing the process) stops every output after its first kilobytes. Each command must
+    // fail with status 1 naming the file, keep what was there before byte for byte, and leave
+    // neither a truncated output nor its temporary file (nor a directory it created).
+    let dir = fixture_dir();
+    let d = dir.path();
+    std::fs::write(d.join("old.csv"), b"the old capture\n").unwrap();
+    std::fs::write(d.join("old.plan"), b"the old plan\n").unwrap();
+    let before = snapshot(d);
+    for (args, file) in [
+        ("generate -q -o old.csv", "old.csv"),
+        ("simulate --example-plan old.plan", "old.plan"),
+        ("plan -q good.csv -o old.plan", "old.plan"),
+        ("demo -q --out new-demo", "new-demo/"),
+    ] {
+        let out = Command::new("sh")
+            .arg("-c")
+            .arg(format!("ulimit -f 4; trap '' XFSZ; exec \"$0\" {args}"))
+            .arg(REGRASP)
+            .current_dir(d)
+            .stdout(std::process::Stdio::null())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "`regrasp {args}`: {stderr}");
+        assert!(
+            stderr.contains("file too large") && stderr.contains(file),
+            "`regrasp {args}` does not say which file could not be written and why: {stderr}"
+        );
+        assert_eq!(
+            snapshot(d),
+            before,
+            "`regrasp {args}` changed the directory: {stderr}"
+        );
+    }
+}

@@ -483,25 +483,28 @@ pub fn long_goal_positions(goals: &[(ServoId, i16)], out: &mut [u8]) -> Result<u
 }
 
 /// Goal positions and one goal time (10 ms units) for many servos (`8 + 5 n` bytes: 108 for 20).
+///
+/// At most 127 servos (the ids there are). Written straight into `out`, entry by entry: the controller builds one every playback
+/// tick, and going through [`long_packet`]'s generic entries (a scratch table of 127 entries
+/// cleared each time) cost about twice the instructions.
 pub fn long_goals(
     goals: &[(ServoId, i16)],
     time_10ms: u16,
     out: &mut [u8],
 ) -> Result<usize, BusError> {
-    let mut data = [[0u8; 4]; 127];
-    let [t0, t1] = time_10ms.to_le_bytes();
-    for (slot, (_, p)) in data.iter_mut().zip(goals) {
-        let [p0, p1] = p.to_le_bytes();
-        *slot = [p0, p1, t0, t1];
-    }
-    if goals.len() > data.len() {
+    if goals.len() > 127 {
         return Err(BusError::FieldTooLarge);
     }
-    let entries = goals
-        .iter()
-        .zip(data.iter())
-        .map(|((id, _), d)| (*id, &d[..]));
-    long_packet(address::GOAL_POSITION, 4, entries, out)
+    let count = byte(goals.len())?;
+    let mut w = Writer::new(out, PACKET_OVERHEAD + goals.len() * 5)?;
+    w.put(&COMMAND_HEADER)?;
+    w.put(&[LONG_PACKET_ID, 0, address::GOAL_POSITION, 5, count])?;
+    let [t0, t1] = time_10ms.to_le_bytes();
+    for (id, p) in goals {
+        let [p0, p1] = p.to_le_bytes();
+        w.put(&[id.get(), p0, p1, t0, t1])?;
+    }
+    w.finish()
 }
 
 /// One torque mode for many servos.

@@ -101,13 +101,8 @@ impl PrimitiveMapper<'_> {
         }
         let mut join = None;
         if !backward.is_empty() {
-            let half = self.solve_backward(
-                &ctx,
-                current,
-                &backward,
-                &mut reports,
-                &mut sign_resets,
-            )?;
+            let half =
+                self.solve_backward(&ctx, current, &backward, &mut reports, &mut sign_resets)?;
             join = self.join_backward(&ctx, waypoints, current, &half)?;
             *current = half.final_state;
         }
@@ -227,8 +222,7 @@ impl PrimitiveMapper<'_> {
             Primitive::Crossover => {
                 let MajorSequence {
                     forward, backward, ..
-                } =
-                    sequence(primitive, &ctx.initial[major], &ctx.final_[major])?;
+                } = sequence(primitive, &ctx.initial[major], &ctx.final_[major])?;
                 (along(forward, 0.0, 0.5), along(backward, 1.0, -0.5))
             }
             Primitive::Attaching => {
@@ -259,9 +253,8 @@ impl PrimitiveMapper<'_> {
         let (n1, n2) = self.segments;
         let cells = n1 * n2;
         let major = ctx.phase.major;
-        let params = Finger::ALL.map(|f| {
-            minor_params(&ctx.initial[f.index()], &ctx.final_[f.index()], progress)
-        });
+        let params = Finger::ALL
+            .map(|f| minor_params(&ctx.initial[f.index()], &ctx.final_[f.index()], progress));
         let mut target = synth_hand(params, n1, n2, &self.cfg.synthesis, Some(ctx.k))?;
         if let Some(block) = target.get_mut(major.index() * cells..(major.index() + 1) * cells) {
             block.copy_from_slice(major_matrix);
@@ -270,9 +263,8 @@ impl PrimitiveMapper<'_> {
         // crossover (span-wm from S_i to S_m: only its sign changes, through the zero-wm;
         // without the goal the IK let the rs303 middle graze the pen on its way, which
         // recognition rightly read as an attaching and a detaching).
-        let major_fixed = progress <= 0.0
-            || progress >= 1.0
-            || ctx.primitive.primitive() == Primitive::Crossover;
+        let major_fixed =
+            progress <= 0.0 || progress >= 1.0 || ctx.primitive.primitive() == Primitive::Crossover;
         let goals = goals_for(&params, |f| f != major || major_fixed, n1, self.cfg);
         Ok((target, goals))
     }

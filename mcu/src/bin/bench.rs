@@ -193,14 +193,23 @@ fn playback_position(joint: usize, tick: u32) -> i16 {
     let half = period / 2;
     let ramp = if phase < half { phase } else { period - phase };
     let value = (1800 * ramp / half) as i32 - 900;
-    let value = if joint % 5 == 4 && phase >= half { 0 } else { value };
+    let value = if joint % 5 == 4 && phase >= half {
+        0
+    } else {
+        value
+    };
     i16::try_from(value).unwrap_or(0)
 }
 
 /// One playback run of a 20-joint plan through the controller's own player and plan decoder
 /// (`Player::step` over a `PlanSource`, what `Controller::step` does each tick): mean and max
 /// instructions per tick.
-fn playback_case(clock: &board::Clock, cal: &Calibration, name: &str, interpolation: Interpolation) {
+fn playback_case(
+    clock: &board::Clock,
+    cal: &Calibration,
+    name: &str,
+    interpolation: Interpolation,
+) {
     use regrasp_core::playback::{JointLimits, Keyframe, Player, MAX_JOINTS};
     use regrasp_protocol::plan::{encode_plan, JointSpec, KeyframeCursor, PlanSpec, PlanView};
     let limits = JointLimits {
@@ -225,14 +234,14 @@ fn playback_case(clock: &board::Clock, cal: &Calibration, name: &str, interpolat
         interpolation,
         joints: &joints,
     };
-    let mut bytes = [0u8; 12 * 1024];
+    let mut bytes = [0u8; 6 * 1024];
     let Ok(len) = encode_plan(&spec, &keyframes, &[], &mut bytes) else {
         board::exit(Outcome::Failure)
     };
     let Ok(view) = PlanView::parse(bytes.get(..len).unwrap_or(&[])) else {
         board::exit(Outcome::Failure)
     };
-    let Ok(mut player) = Player::new(view.header.plan_info()) else {
+    let Ok(mut player) = Player::new(view.header().plan_info()) else {
         board::exit(Outcome::Failure)
     };
     let mut cursor = KeyframeCursor::new();
@@ -257,7 +266,10 @@ fn playback_case(clock: &board::Clock, cal: &Calibration, name: &str, interpolat
     for (suffix, instructions) in [("mean", total / u64::from(PLAYBACK_TICKS)), ("max", max)] {
         let mut label = Line::<64>::new();
         let _ = write!(label, "{name}_{suffix}");
-        report::bench(core::str::from_utf8(label.as_bytes()).unwrap_or(name), instructions);
+        report::bench(
+            core::str::from_utf8(label.as_bytes()).unwrap_or(name),
+            instructions,
+        );
     }
 }
 
@@ -480,8 +492,38 @@ fn main() -> ! {
     monitor_benches(clock, &cal);
 
     // --- the playback tick, 20 joints, a keyframe every other tick ---
-    playback_case(clock, &cal, "playback_tick_20_joints_pchip", Interpolation::MonotoneCubic);
-    playback_case(clock, &cal, "playback_tick_20_joints_linear", Interpolation::Linear);
+    playback_case(
+        clock,
+        &cal,
+        "playback_tick_20_joints_pchip",
+        Interpolation::MonotoneCubic,
+    );
+    playback_case(
+        clock,
+        &cal,
+        "playback_tick_20_joints_linear",
+        Interpolation::Linear,
+    );
+
+    // --- the tick's goal packet: 20 positions and one goal time (RS30x long packet, 108 B) ---
+    {
+        use regrasp_protocol::rs30x::{long_goals, ServoId};
+        let Some(first) = ServoId::new(1) else {
+            board::exit(Outcome::Failure)
+        };
+        let mut goals = [(first, 0i16); 20];
+        for (k, g) in goals.iter_mut().enumerate() {
+            *g = (
+                ServoId::new(k as u8 + 1).unwrap_or(first),
+                37 * k as i16 - 300,
+            );
+        }
+        let goals = black_box(goals);
+        let mut out = [0u8; 128];
+        let (n, len) = cal.count(clock, || long_goals(&goals, 1, &mut out));
+        black_box((len.ok(), &out));
+        report::bench("goal_packet_20_servos", n);
+    }
 
     // --- the float functions underneath (libm, in software: see mcu/README.md) ---
     let args = black_box([0.375f32, 1.25, 2.5, 0.0625, 3.0, 0.875, 1.5, 0.125]);

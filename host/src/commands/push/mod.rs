@@ -21,8 +21,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 mod render;
-pub use render::{report_json, report_line, status_line};
 use render::status_json;
+pub use render::{report_json, report_line, status_line};
 
 /// The long help of `regrasp push` (also set on its subcommand in `main.rs`).
 pub const LONG_ABOUT: &str = "\
@@ -200,8 +200,6 @@ fn watch_status(outcome: WatchOutcome) -> u8 {
         WatchOutcome::SensorStale => CliError::SensorStale(String::new()).exit_code(),
     }
 }
-
-
 
 /// Runs `regrasp push`.
 pub fn run(args: &Args) -> Result<(), CliError> {

@@ -3,7 +3,9 @@
 
 use regrasp_core::monitor::DivergenceKind;
 use regrasp_core::taxonomy::Finger;
-use regrasp_protocol::messages::{MonitorFault, MonitorReport, PolicyAction, ReportVerdict, Status};
+use regrasp_protocol::messages::{
+    MonitorFault, MonitorReport, PolicyAction, ReportVerdict, Status,
+};
 
 /// A finger's name, or `-`.
 fn finger_name(r: &MonitorReport) -> &'static str {

@@ -31,9 +31,8 @@ fn a_controller_of_another_protocol_version_is_refused_with_exit_status_1() {
     let mut controller = InMemoryController::<{ 64 * 1024 }>::new();
     controller.version = Some(PROTOCOL_VERSION_OTHER);
     let mut session = Session::new(controller, quick());
-    let cli = push_error(
-        push(&mut session, &plan, PushOptions::default(), &mut |_, _| {}).unwrap_err(),
-    );
+    let cli =
+        push_error(push(&mut session, &plan, PushOptions::default(), &mut |_, _| {}).unwrap_err());
     assert_eq!(cli.exit_code(), 1);
     assert!(
         cli.to_string().contains("protocol version mismatch"),
