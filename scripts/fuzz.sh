@@ -9,8 +9,8 @@
 #                                           libFuzzer's figures; crashes land in fuzz/artifacts/TARGET
 #   bash scripts/fuzz.sh list               the targets
 #
-# The toolchain: nightly when rustup has it or can install it (`--profile minimal`), otherwise the
-# stable one: the coverage instrumentation used here (-C passes=sancov-module and LLVM's
+# The toolchain: $REGRASP_FUZZ_TOOLCHAIN when set, else nightly when rustup has it or can install
+# it (`--profile minimal`), otherwise the stable one: the coverage instrumentation used here (-C passes=sancov-module and LLVM's
 # sanitizer-coverage options) is stable rustc; only a sanitizer would need nightly, and the
 # decoders fuzzed here forbid unsafe code, so none is used. The flags are cargo-fuzz's, so
 # `cargo fuzz run TARGET -s none` in fuzz/ does the same for those who have cargo-fuzz.
@@ -24,7 +24,11 @@ RUSTFLAGS_FUZZ="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
 -Cllvm-args=-sanitizer-coverage-trace-compares --cfg fuzzing -Cdebug-assertions -Coverflow-checks"
 
 toolchain() {
-    if rustup run nightly rustc --version >/dev/null 2>&1; then
+    # REGRASP_FUZZ_TOOLCHAIN names one (`stable`, `nightly`, a version); CI sets `stable`, which
+    # needs no download and is the compiler the rest of the tests use.
+    if [ -n "${REGRASP_FUZZ_TOOLCHAIN:-}" ]; then
+        echo "+$REGRASP_FUZZ_TOOLCHAIN"
+    elif rustup run nightly rustc --version >/dev/null 2>&1; then
         echo "+nightly"
     elif rustup toolchain install nightly --profile minimal >/dev/null 2>&1; then
         echo "+nightly"

@@ -19,14 +19,15 @@
 //! [`recognize_frames`] (frames that cannot, e.g. the generator), and [`analyse`] (a trace
 //! already computed).
 
+mod error;
 pub mod pipeline;
 pub mod ranges;
 pub mod report;
 pub mod signs;
 pub mod thresholds;
 
-use crate::capture::{CaptureError, Frame};
-use crate::strands::{StrandConfig, StrandError};
+use crate::capture::Frame;
+use crate::strands::StrandConfig;
 use crate::task::{HandParams, SkillParams, TaskModel, TaskPrimitive, WmParams};
 use pipeline::Trace;
 pub use pipeline::{frame_matrices, FingerMatrix, FingerSample, FrameSample};
@@ -35,14 +36,14 @@ use regrasp_core::fit::FitConfig;
 use regrasp_core::params::{peak_params, span_params};
 use regrasp_core::segment::{Hysteresis, Segment, ThresholdError};
 use regrasp_core::taxonomy::{Finger, FingerState, GraspState, Transition, WmType};
-use regrasp_core::writhe::WritheError;
 use report::{
     FingerReport, FingerSkill, Fingers, InfeasibleRun, PrimitiveReport, Report, SkillReport,
     StateRun, Unrecognised,
 };
 use signs::{SegmentSigns, SignConfig};
-use std::convert::Infallible;
 use thresholds::{ThresholdChoice, ThresholdReport};
+
+pub use error::RecognizeError;
 
 /// A total writhe this small (in turns) carries no sign: strands in one plane or along one
 /// line give exactly 0, and rounding leaves far less than this.
@@ -163,65 +164,6 @@ impl Debounce {
     }
 }
 
-/// Why recognition failed.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum RecognizeError {
-    /// The demonstration file was refused (names line and column).
-    #[error(transparent)]
-    Capture(#[from] CaptureError),
-    /// A frame's strands could not be built (e.g. a finger's four landmarks coincide).
-    #[error("frame {frame} (t = {t} s): {error}")]
-    Strand {
-        /// 0-based frame.
-        frame: usize,
-        /// Its time.
-        t: f64,
-        /// Which strand and why.
-        error: StrandError,
-    },
-    /// A writhe matrix could not be computed (non-finite strand points).
-    #[error("frame {frame}, {finger}: writhe matrix: {error}")]
-    Writhe {
-        /// 0-based frame.
-        frame: usize,
-        /// The finger.
-        finger: Finger,
-        /// The core's error.
-        error: WritheError,
-    },
-    /// Fewer than two frames.
-    #[error("{frames} frame(s): at least 2 are needed")]
-    TooFewFrames {
-        /// Frames given.
-        frames: usize,
-    },
-    /// Thresholds refused by the core.
-    #[error("thresholds: {0}")]
-    Thresholds(String),
-    /// Other options out of range.
-    #[error("options: {0}")]
-    Options(String),
-}
-
-impl RecognizeError {
-    /// The 0-based frame the error is about, when it is about one.
-    pub fn frame(&self) -> Option<usize> {
-        match self {
-            RecognizeError::Strand { frame, .. } | RecognizeError::Writhe { frame, .. } => {
-                Some(*frame)
-            }
-            _ => None,
-        }
-    }
-}
-
-impl From<Infallible> for RecognizeError {
-    fn from(e: Infallible) -> Self {
-        match e {}
-    }
-}
-
 /// Everything recognition produces.
 #[derive(Clone, Debug)]
 pub struct Recognition {
@@ -257,7 +199,7 @@ pub fn recognize_frames<I>(frames: I, options: &Options) -> Result<Recognition, 
 where
     I: IntoIterator<Item = Frame>,
 {
-    recognize(frames.into_iter().map(Ok::<_, Infallible>), options)
+    recognize(frames.into_iter().map(Ok::<_, std::convert::Infallible>), options)
 }
 
 /// Segments one finger's features with the core's streaming hysteresis.
