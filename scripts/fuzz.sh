@@ -7,6 +7,8 @@
 #   bash scripts/fuzz.sh run TARGET SECONDS [ARGS...]
 #                                           a long run; grows fuzz/work/TARGET (not committed), prints
 #                                           libFuzzer's figures; crashes land in fuzz/artifacts/TARGET
+#   bash scripts/fuzz.sh merge TARGET       folds fuzz/work/TARGET into the committed seed corpus
+#                                           fuzz/corpus/TARGET: the fewest inputs that keep its coverage
 #   bash scripts/fuzz.sh list               the targets
 #
 # The toolchain: $REGRASP_FUZZ_TOOLCHAIN when set, else nightly when rustup has it or can install
@@ -93,5 +95,11 @@ case "${1:-smoke}" in
         exec "$(binary "$t")" "work/$t" -max_total_time="$seconds" -max_len="$(max_len "$t")" \
             -artifact_prefix="artifacts/$t/" -print_final_stats=1 "$@"
         ;;
-    *) echo "usage: $0 build | smoke [SECONDS] | run TARGET SECONDS | list" >&2; exit 2 ;;
+    merge)
+        t="$2"
+        build
+        mkdir -p "corpus/$t"
+        exec "$(binary "$t")" -set_cover_merge=1 -max_len="$(max_len "$t")" "corpus/$t" "work/$t"
+        ;;
+    *) echo "usage: $0 build | smoke [SECONDS] | run TARGET SECONDS | merge TARGET | list" >&2; exit 2 ;;
 esac

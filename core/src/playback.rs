@@ -755,7 +755,9 @@ impl Player {
             if bounded != t {
                 *clamped |= bit;
             }
-            // No move within i16 is longer than 65535 units, so the product saturates there.
+            // `PlanInfo::max_step` for this joint, from the limits the loop already holds (the
+            // call, with its lookup, costs ~12 instructions per joint and tick). No move within
+            // i16 is longer than 65535 units, so the product saturates there.
             let per_tick = u32::from(lim.max_speed) / hz;
             let max_move =
                 i32::try_from(per_tick.saturating_mul(elapsed).min(0xFFFF)).unwrap_or(0xFFFF);

@@ -65,4 +65,3 @@ impl From<Infallible> for RecognizeError {
         match e {}
     }
 }
-

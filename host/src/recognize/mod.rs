@@ -199,7 +199,10 @@ pub fn recognize_frames<I>(frames: I, options: &Options) -> Result<Recognition, 
 where
     I: IntoIterator<Item = Frame>,
 {
-    recognize(frames.into_iter().map(Ok::<_, std::convert::Infallible>), options)
+    recognize(
+        frames.into_iter().map(Ok::<_, std::convert::Infallible>),
+        options,
+    )
 }
 
 /// Segments one finger's features with the core's streaming hysteresis.
