@@ -1,6 +1,6 @@
 //! Figure 16 of the paper for a recognition: feature, total writhe, primitive timeline.
 
-use super::{draw_error, finger_colour, primitive_colour, PlotError};
+use super::{boxed, draw_error, finger_colour, primitive_colour, Area, DrawResult, PlotError};
 use crate::recognize::Recognition;
 use plotters::coord::combinators::IntoLogRange;
 use plotters::prelude::*;
@@ -57,15 +57,6 @@ pub fn figure16(path: &Path, rec: &Recognition) -> Result<(), PlotError> {
     draw_writhe(&middle, rec).map_err(|e| draw_error(path, e))?;
     draw_timeline(&bottom, rec).map_err(|e| draw_error(path, e))?;
     root.present().map_err(|e| draw_error(path, e))
-}
-
-type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
-type DrawResult = Result<(), Box<dyn std::error::Error + 'static>>;
-
-fn boxed<E: std::error::Error + Send + Sync + 'static>(
-    e: DrawingAreaErrorKind<E>,
-) -> Box<dyn std::error::Error> {
-    Box::new(e)
 }
 
 fn draw_feature(area: &Area<'_>, rec: &Recognition) -> DrawResult {

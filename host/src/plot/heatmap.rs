@@ -1,6 +1,6 @@
 //! Writhe-matrix heatmaps of one frame with the fitted Gaussian (the paper's figure 4).
 
-use super::{draw_error, finger_colour, PlotError};
+use super::{draw_error, finger_colour, Area, PlotError};
 use crate::recognize::{FingerMatrix, Recognition};
 use plotters::prelude::*;
 use regrasp_core::taxonomy::{Finger, WmType};
@@ -79,8 +79,6 @@ pub fn heatmap(
     }
     root.present().map_err(|e| draw_error(path, e))
 }
-
-type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
 
 fn draw_panel(
     area: &Area<'_>,

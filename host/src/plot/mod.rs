@@ -48,6 +48,20 @@ pub enum PlotError {
     Frame(String),
 }
 
+/// A drawing area of the SVG figures.
+pub(crate) type Area<'a> =
+    plotters::drawing::DrawingArea<plotters::backend::SVGBackend<'a>, plotters::coord::Shift>;
+
+/// What a panel's drawing returns; [`draw_error`] names the file when it fails.
+pub(crate) type DrawResult = Result<(), Box<dyn std::error::Error + 'static>>;
+
+/// A plotters error as the boxed error of [`DrawResult`].
+pub(crate) fn boxed<E: std::error::Error + Send + Sync + 'static>(
+    e: plotters::drawing::DrawingAreaErrorKind<E>,
+) -> Box<dyn std::error::Error> {
+    Box::new(e)
+}
+
 pub(crate) fn draw_error(path: &std::path::Path, e: impl std::fmt::Display) -> PlotError {
     PlotError::Draw {
         path: path.display().to_string(),

@@ -29,7 +29,7 @@
 //!
 //! [`Trajectory`]: crate::mapping::Trajectory
 
-use super::{draw_error, finger_colour, primitive_colour, PlotError};
+use super::{boxed, draw_error, finger_colour, primitive_colour, Area, DrawResult, PlotError};
 use plotters::prelude::*;
 use regrasp_core::taxonomy::Finger;
 use std::path::Path;
@@ -99,15 +99,6 @@ pub fn writhe_fit(
     draw_residuals(&residuals, series).map_err(|e| draw_error(path, e))?;
     draw_heatmaps(&heat, series).map_err(|e| draw_error(path, e))?;
     root.present().map_err(|e| draw_error(path, e))
-}
-
-type Area<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
-type DrawResult = Result<(), Box<dyn std::error::Error + 'static>>;
-
-fn boxed<E: std::error::Error + Send + Sync + 'static>(
-    e: DrawingAreaErrorKind<E>,
-) -> Box<dyn std::error::Error> {
-    Box::new(e)
 }
 
 /// The x range of the solve panels: one unit per solve, centred on integers.
