@@ -27,7 +27,7 @@ fn run(u: &mut Unstructured<'_>) -> arbitrary::Result<()> {
     };
     let mut now = 0u32;
     let mut id = 0u16;
-    let mut next_chunk = 0u16;
+    let mut next_offset = 0u32;
     for _ in 0..300 {
         if u.is_empty() {
             break;
@@ -36,7 +36,6 @@ fn run(u: &mut Unstructured<'_>) -> arbitrary::Result<()> {
         let msg = match u.int_in_range(0..=15)? {
             0 => HostMsg::Hello(Hello::OURS),
             1 => HostMsg::BeginUpload(if u.ratio(7, 8)? {
-                next_chunk = 0;
                 header
             } else {
                 UploadHeader {
@@ -46,19 +45,25 @@ fn run(u: &mut Unstructured<'_>) -> arbitrary::Result<()> {
                 }
             }),
             2..=8 => {
-                let index = if u.ratio(7, 8)? { next_chunk } else { u16::arbitrary(u)? };
-                let start = usize::from(index) * CHUNK_LEN;
+                let offset = if u.ratio(7, 8)? {
+                    next_offset
+                } else if u.ratio(1, 2)? {
+                    next_offset.saturating_sub(u.int_in_range(0..=CHUNK_LEN as u32)?)
+                } else {
+                    u32::arbitrary(u)?
+                };
+                let start = offset as usize;
+                let len = u.int_in_range(0..=CHUNK_LEN)?;
                 let mut bytes = plan
-                    .get(start..(start + CHUNK_LEN).min(plan.len()))
+                    .get(start.min(plan.len())..start.saturating_add(len).min(plan.len()))
                     .unwrap_or(&[])
                     .to_vec();
                 if u.ratio(1, 16)? && !bytes.is_empty() {
                     let at = u.choose_index(bytes.len())?;
                     bytes[at] ^= u8::arbitrary(u)?.max(1);
                 }
-                next_chunk = index.wrapping_add(1);
                 HostMsg::Chunk(Chunk {
-                    index,
+                    offset,
                     data: heapless::Vec::from_slice(&bytes).unwrap_or_default(),
                 })
             }
@@ -91,6 +96,14 @@ fn run(u: &mut Unstructured<'_>) -> arbitrary::Result<()> {
         }
         let response =
             controller.handle(&Request { id, msg: msg.clone() }, now, &present[..joints]);
+        // The next chunk starts where the controller says its bytes end.
+        match &response.reply {
+            CtrlMsg::Ack { ack: Ack::ChunkStored { received, .. } | Ack::UploadOpen { received }, .. } => {
+                assert!(*received as usize <= CAPACITY);
+                next_offset = *received;
+            }
+            _ => {}
+        }
         if let (HostMsg::Commit { .. }, CtrlMsg::Ack { ack: Ack::Committed(summary), .. }) =
             (&msg, &response.reply)
         {

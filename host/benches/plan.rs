@@ -74,7 +74,7 @@ fn bench_plan(c: &mut Criterion) {
     let chunk = Request {
         id: 7,
         msg: HostMsg::Chunk(Chunk {
-            index: 3,
+            offset: 600,
             data: regrasp_protocol::heapless::Vec::from_slice(&bytes[..CHUNK_LEN]).unwrap(),
         }),
     };

@@ -56,7 +56,8 @@
 //!   `ServoSilent` after the bounded retries). A retry meanwhile is ignored; an e-stop cancels
 //!   an operation not yet sent. Their arguments are checked here before anything is sent.
 //! - **Corrupted frames** are rejected by the accumulator (COBS, CRC-32, decoding, length),
-//!   counted by reason in the status' `link` counters, logged, and never acted upon.
+//!   counted by reason in the status' `link` counters, logged, and never acted upon; each is
+//!   answered by a [`CtrlMsg::Nak`] with the counts, so the host resends at once.
 
 use core::mem::MaybeUninit;
 use core::sync::atomic::{AtomicBool, Ordering};
@@ -519,6 +520,8 @@ impl App {
                             c.rejected(),
                             c.frames_ok
                         );
+                        // The host resends at once instead of waiting out its timeout.
+                        self.send_reply(CtrlMsg::nak(&c), host);
                         rest = remaining;
                     }
                     FeedResult::Success { msg, remaining } => {
@@ -619,6 +622,10 @@ impl App {
                     s.plan_id, s.plan_len, s.joints, s.keyframes, s.tick_hz, s.last_tick
                 ),
                 Ack::ChunkStored { .. } | Ack::Status(_) | Ack::Servo(_) => {}
+                Ack::UploadOpen { received: 0 } => info!("begin-upload: open"),
+                Ack::UploadOpen { received } => {
+                    info!("begin-upload: resumed with {} bytes already held", received)
+                }
                 Ack::Done => {
                     let after = self.ctrl.state();
                     info!(
@@ -629,11 +636,13 @@ impl App {
                     );
                 }
             },
-            CtrlMsg::Status(_) | CtrlMsg::Monitor(_) => {}
+            CtrlMsg::Status(_) | CtrlMsg::Monitor(_) | CtrlMsg::Nak { .. } => {}
         }
     }
 
-    /// Frames and queues a reply; a status carries this link's counters.
+    /// Frames and queues a reply, preceded by a separator (a `00`: the host then drops a
+    /// frame of ours cut off by the link instead of gluing it to this one); a status carries
+    /// this link's counters.
     fn send_reply(&mut self, mut reply: CtrlMsg, host: &mut impl HostPort) {
         if let CtrlMsg::Ack {
             ack: Ack::Status(status),
@@ -642,10 +651,10 @@ impl App {
         {
             status.link = self.frames.counters();
         }
-        let mut frame = [0u8; MAX_FRAME_LEN];
-        match encode_frame(&reply, &mut frame) {
+        let mut frame = [0u8; MAX_FRAME_LEN + 1];
+        match encode_frame(&reply, frame.get_mut(1..).unwrap_or(&mut [])) {
             Ok(n) => {
-                if !host.write_frame(frame.get(..n).unwrap_or(&[])) {
+                if !host.write_frame(frame.get(..n + 1).unwrap_or(&[])) {
                     warn!("link: reply dropped, transmit queue full");
                 }
             }

@@ -105,8 +105,8 @@ impl<const N: usize> Controller<N> {
             plan_tick: self.player.as_ref().map_or(0, Player::plan_tick),
             faults: Faults(faults),
             link,
-            next_chunk: match self.store.state() {
-                StoreState::Receiving { next_chunk, .. } => Some(next_chunk),
+            received: match self.store.state() {
+                StoreState::Receiving { received, .. } => Some(received),
                 _ => None,
             },
         }
@@ -215,19 +215,20 @@ impl<const N: usize> Controller<N> {
                 self.player = None;
                 self.cursor = KeyframeCursor::new();
                 self.faults = 0;
-                self.store.begin(upload).map_err(Refusal::Plan)?;
-                Ok(Ack::Done)
+                let received = self.store.begin(upload).map_err(Refusal::Plan)?;
+                Ok(Ack::UploadOpen { received })
             }
-            HostMsg::Chunk(chunk) => match self.store.chunk(chunk).map_err(Refusal::Plan)? {
-                ChunkOutcome::Stored => Ok(Ack::ChunkStored {
-                    index: chunk.index,
-                    duplicate: false,
-                }),
-                ChunkOutcome::Duplicate => Ok(Ack::ChunkStored {
-                    index: chunk.index,
-                    duplicate: true,
-                }),
-            },
+            HostMsg::Chunk(chunk) => {
+                let outcome = self.store.chunk(chunk).map_err(Refusal::Plan)?;
+                let received = match self.store.state() {
+                    StoreState::Receiving { received, .. } => received,
+                    _ => 0,
+                };
+                Ok(Ack::ChunkStored {
+                    received,
+                    duplicate: outcome == ChunkOutcome::Duplicate,
+                })
+            }
             HostMsg::Commit { plan_id } => {
                 let summary = self.store.commit(*plan_id).map_err(Refusal::Plan)?;
                 let header = self.store.header().ok_or(Refusal::NoPlan)?;
@@ -455,7 +456,7 @@ mod tests {
         );
         for (index, piece) in plan.chunks(CHUNK_LEN).enumerate() {
             let chunk = Chunk {
-                index: index as u16,
+                offset: (index * CHUNK_LEN) as u32,
                 data: heapless::Vec::from_slice(piece).unwrap(),
             };
             ok(&mut c, HostMsg::Chunk(chunk), &mut id);

@@ -30,16 +30,17 @@ use regrasp_core::taxonomy::{finger_token, Finger, FingerState, GraspState};
 use serde::{Deserialize, Serialize};
 
 /// The protocol's version: bumped when a change breaks peers built before it.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
-/// Bytes of plan data per [`Chunk`] (the last chunk may be shorter).
+/// Most plan bytes per [`Chunk`]. A chunk may carry any number from 1 to this: the host sizes
+/// chunks to the link (short ones when frames get damaged, see `upload`).
 pub const CHUNK_LEN: usize = 200;
 
 /// A description of every message's postcard layout, in order. [`SCHEMA_HASH`] is its CRC-32:
 /// edit this text whenever a message changes (the pinned-encoding test will remind you), and
 /// the hash changes with it, so two builds with different messages refuse each other at the
 /// handshake instead of misreading frames.
-pub const SCHEMA: &str = "regrasp-protocol schema 3
+pub const SCHEMA: &str = "regrasp-protocol schema 4
 frame: cobs(postcard(msg) ++ crc32_iso_hdlc_le(postcard(msg))) ++ 00; max frame 256
 Hello { version: u16, schema: u32 }  FROZEN
 Request { id: u16, msg: HostMsg }  FROZEN
@@ -48,12 +49,12 @@ HostMsg = 0 Hello(Hello) FROZEN | 1 GetStatus | 2 BeginUpload(UploadHeader) | 3 
   | 11 ServoRead { id: u8 } | 12 ServoTorque { id: u8, mode: u8 } | 13 ServoMove { id: u8, position: i16, time_10ms: u16 }
   | 14 ServoWriteId { id: u8, new_id: u8 } | 15 ServoWriteRom { id: u8 } | 16 ServoReboot { id: u8 }
 UploadHeader { plan_id: u32, plan_len: u32, plan_crc: u32 }
-Chunk { index: u16, data: heapless::Vec<u8, 200> }
+Chunk { offset: u32, data: heapless::Vec<u8, 200> }
 CtrlMsg = 0 Hello(HelloReply) FROZEN | 1 Ack { id: u16, ack: Ack } | 2 Refused { id: u16, reason: Refusal }
-  | 3 Status(Status) | 4 Monitor(MonitorReport)
+  | 3 Status(Status) | 4 Monitor(MonitorReport) | 5 Nak { rejected: u32, accepted: u32 }
 HelloReply { hello: Hello, accepted: bool, plan_capacity: u32, max_joints: u8 }  FROZEN
-Ack = 0 Done | 1 ChunkStored { index: u16, duplicate: bool } | 2 Committed(PlanSummary) | 3 Status(Status)
-  | 4 Servo(ServoReport)
+Ack = 0 Done | 1 ChunkStored { received: u32, duplicate: bool } | 2 Committed(PlanSummary) | 3 Status(Status)
+  | 4 Servo(ServoReport) | 5 UploadOpen { received: u32 }
 ServoReport { id: u8, model: u16, firmware: u8, status: u8, torque: u8, position: i16, speed: i16,
   current: u16, temperature: i16, voltage: u16 }
 PlanSummary { plan_id: u32, plan_len: u32, joints: u8, keyframes: u16, tick_hz: u16, last_tick: u32 }
@@ -66,13 +67,12 @@ PlanRejected = 0 Truncated { at: u32 } | 1 UnsupportedFormat { version: u8 } | 2
   | 10 LimitsInvalid { joint: u8 } | 11 BadServoId { joint: u8, id: u8 } | 12 BadVarint { at: u32 }
   | 13 TimeNotIncreasing { keyframe: u16 } | 14 KeyframeOutOfLimits { keyframe: u16, joint: u8 }
   | 15 UnknownRequiredSection { tag: u8 } | 16 BadSection { at: u32 } | 17 PlanIdMismatch { expected: u32, found: u32 }
-  | 18 OutOfOrderChunk { expected: u16, found: u16 } | 19 ChunkOverflow { declared: u32 } | 20 NoUpload
-  | 21 ShortChunk { index: u16, len: u16 }
+  | 18 OutOfOrderChunk { expected: u32, found: u32 } | 19 ChunkOverflow { declared: u32 } | 20 NoUpload
 PlayerState = 0 NoPlan | 1 Receiving | 2 Idle | 3 Armed | 4 Approaching | 5 Playing | 6 Paused | 7 Stopped
   | 8 Finished | 9 Faulted | 10 EStopped
 Faults(u16)
 Status { state: PlayerState, plan_id: Option<u32>, keyframe: u16, plan_tick: u32, faults: Faults,
-  link: LinkCounters, next_chunk: Option<u16> }
+  link: LinkCounters, received: Option<u32> }
 LinkCounters { frames_ok: u32, overfull: u32, cobs: u32, too_short: u32, bad_crc: u32, decode: u32 }
 MonitorReport { seq: u16, now: u32, time_ms: u32, plan_id: u32, plan_tick: u32, expected: ReportedState,
   measured: ReportedState, verdict: ReportVerdict, finger: Option<ReportFinger>, action: PolicyAction }
@@ -179,9 +179,11 @@ pub enum HostMsg {
     Hello(Hello),
     /// Asks for a [`Status`] (answered by [`Ack::Status`]).
     GetStatus,
-    /// Starts an upload, discarding the stored plan (refused while a plan is playing).
+    /// Starts an upload, discarding the stored plan (refused while a plan is playing);
+    /// answered by [`Ack::UploadOpen`]. The same header as the upload in progress resumes it
+    /// (a host starting again after a cut link sends only the rest).
     BeginUpload(UploadHeader),
-    /// The next piece of the plan.
+    /// A piece of the plan (answered by [`Ack::ChunkStored`]).
     Chunk(Chunk),
     /// Checks the uploaded bytes and makes them the plan (answered by [`Ack::Committed`]).
     Commit {
@@ -270,13 +272,15 @@ pub struct UploadHeader {
     pub plan_crc: u32,
 }
 
-/// Piece `index` of an upload: bytes `index * CHUNK_LEN ..` of the plan.
+/// Plan bytes `offset .. offset + data.len()` of an upload. Chunks are sent in order, each
+/// from the end of what the controller acknowledged holding ([`Ack::ChunkStored`]'s
+/// `received`), so their length can change from one to the next as the link allows.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Chunk {
-    /// 0, 1, 2, ...
-    pub index: u16,
-    /// At most [`CHUNK_LEN`] bytes.
+    /// Where the bytes go in the plan.
+    pub offset: u32,
+    /// 1 to [`CHUNK_LEN`] bytes.
     pub data: heapless::Vec<u8, CHUNK_LEN>,
 }
 
@@ -306,6 +310,25 @@ pub enum CtrlMsg {
     /// [`MonitorReport`]). Not an answer to any request, never retried: a lost one shows as
     /// a gap in [`MonitorReport::seq`].
     Monitor(MonitorReport),
+    /// A frame from the host failed its checks (COBS, CRC, length, decoding) and was thrown
+    /// away: the host should send the request in flight again now instead of waiting for its
+    /// timeout. Carries the controller's counts of the host's frames so far, for diagnosis.
+    Nak {
+        /// Frames from the host rejected (all reasons).
+        rejected: u32,
+        /// Frames from the host accepted.
+        accepted: u32,
+    },
+}
+
+impl CtrlMsg {
+    /// The [`CtrlMsg::Nak`] of a link whose frames the controller counted in `counters`.
+    pub fn nak(counters: &crate::frame::LinkCounters) -> Self {
+        Self::Nak {
+            rejected: counters.rejected(),
+            accepted: counters.frames_ok,
+        }
+    }
 }
 
 /// The controller's answer to a hello.
@@ -327,13 +350,13 @@ pub struct HelloReply {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum Ack {
-    /// Done (upload begun, arm, start, pause, resume, stop, e-stop).
+    /// Done (arm, start, pause, resume, stop, e-stop).
     Done,
     /// A chunk was stored (or had been: `duplicate`).
     ChunkStored {
-        /// The chunk's index.
-        index: u16,
-        /// It had been stored already; this copy was ignored.
+        /// Plan bytes the controller holds now: where the next chunk starts.
+        received: u32,
+        /// Its bytes had been stored already; this copy was ignored.
         duplicate: bool,
     },
     /// The plan passed every check and is now the controller's plan.
@@ -342,6 +365,12 @@ pub enum Ack {
     Status(Status),
     /// The answer to [`HostMsg::ServoRead`].
     Servo(ServoReport),
+    /// An upload is open (the answer to [`HostMsg::BeginUpload`]).
+    UploadOpen {
+        /// Plan bytes already held: 0 for a new upload, more when the begin resumed the
+        /// upload in progress. The next chunk starts here.
+        received: u32,
+    },
 }
 
 /// One servo as [`HostMsg::ServoRead`] found it: its memory from the model number to the
@@ -682,8 +711,8 @@ pub struct Status {
     pub faults: Faults,
     /// Frames received on the host link, accepted and rejected.
     pub link: LinkCounters,
-    /// During an upload, the next chunk expected.
-    pub next_chunk: Option<u16>,
+    /// During an upload, the plan bytes received so far (where the next chunk starts).
+    pub received: Option<u32>,
 }
 
 /// The execution monitor's report to the host, sent as [`CtrlMsg::Monitor`].

@@ -154,12 +154,12 @@ pub enum PlanRejected {
         /// Id found.
         found: u32,
     },
-    /// A chunk that is not the next one.
+    /// A chunk that starts beyond the bytes received (some are missing before it).
     OutOfOrderChunk {
-        /// The chunk index expected.
-        expected: u16,
-        /// The chunk index received.
-        found: u16,
+        /// The offset expected: the bytes received so far.
+        expected: u32,
+        /// The chunk's offset.
+        found: u32,
     },
     /// Chunks carry more bytes than the upload declared.
     ChunkOverflow {
@@ -168,13 +168,6 @@ pub enum PlanRejected {
     },
     /// A chunk or commit without an upload in progress.
     NoUpload,
-    /// A chunk shorter than [`crate::messages::CHUNK_LEN`] that is not the last one.
-    ShortChunk {
-        /// The chunk's index.
-        index: u16,
-        /// Its length.
-        len: u16,
-    },
 }
 
 impl core::fmt::Display for PlanRejected {
@@ -245,16 +238,13 @@ impl core::fmt::Display for PlanRejected {
             Self::OutOfOrderChunk { expected, found } => {
                 write!(
                     f,
-                    "chunk {found} received where chunk {expected} was expected"
+                    "a chunk at byte {found} received where byte {expected} was expected next"
                 )
             }
             Self::ChunkOverflow { declared } => {
                 write!(f, "chunks carry more than the declared {declared} bytes")
             }
             Self::NoUpload => f.write_str("no upload in progress"),
-            Self::ShortChunk { index, len } => {
-                write!(f, "chunk {index} has only {len} bytes but is not the last")
-            }
         }
     }
 }

@@ -8,7 +8,7 @@
 //! half-uploaded or corrupted plan can never be played.
 
 use crate::frame::crc32;
-use crate::messages::{Chunk, PlanSummary, UploadHeader, CHUNK_LEN};
+use crate::messages::{Chunk, PlanSummary, UploadHeader};
 use crate::plan::{PlanHeader, PlanRejected, PlanView};
 
 /// What the store holds.
@@ -17,12 +17,12 @@ use crate::plan::{PlanHeader, PlanRejected, PlanView};
 pub enum StoreState {
     /// Nothing.
     Empty,
-    /// An upload in progress; `next_chunk` is the index expected next.
+    /// An upload in progress.
     Receiving {
         /// The upload.
         upload: UploadHeader,
-        /// The next chunk's index.
-        next_chunk: u16,
+        /// Plan bytes received so far: the offset of the next chunk.
+        received: u32,
     },
     /// A checked plan.
     Committed,
@@ -81,8 +81,20 @@ impl<const N: usize> PlanStore<N> {
         self.checked = None;
     }
 
-    /// Starts an upload, discarding whatever the store held.
-    pub fn begin(&mut self, upload: &UploadHeader) -> Result<(), PlanRejected> {
+    /// Starts an upload, discarding whatever the store held, and returns the bytes held of it
+    /// (0). The header of the upload in progress resumes it instead: nothing is discarded and
+    /// the bytes already received are returned, so a host cut off half-way sends only the
+    /// rest (the commit's CRC still covers every byte).
+    pub fn begin(&mut self, upload: &UploadHeader) -> Result<u32, PlanRejected> {
+        if let StoreState::Receiving {
+            upload: open,
+            received,
+        } = self.state
+        {
+            if open == *upload {
+                return Ok(received);
+            }
+        }
         self.clear();
         let capacity = u32::try_from(N).unwrap_or(u32::MAX);
         if upload.plan_len > capacity {
@@ -93,43 +105,39 @@ impl<const N: usize> PlanStore<N> {
         }
         self.state = StoreState::Receiving {
             upload: *upload,
-            next_chunk: 0,
+            received: 0,
         };
-        Ok(())
+        Ok(0)
     }
 
-    /// Stores chunk `index` if it is the next one; acknowledges a repeat of an earlier one
-    /// without storing it again; refuses a chunk from the future (the upload stays open: the
-    /// host can resend the expected chunk).
+    /// Takes the bytes of `chunk` the store does not hold yet: a chunk starting at the bytes
+    /// received is stored; one that starts earlier (a retry, perhaps cut shorter or longer by
+    /// the host since) adds only its bytes beyond them, and is a duplicate if it has none; one
+    /// that starts beyond them is refused (the upload stays open: the host resends from the
+    /// offset in [`StoreState::Receiving`]). Bytes beyond the declared length break the
+    /// upload; an empty chunk changes nothing (a duplicate).
     pub fn chunk(&mut self, chunk: &Chunk) -> Result<ChunkOutcome, PlanRejected> {
-        let StoreState::Receiving { upload, next_chunk } = self.state else {
+        let StoreState::Receiving { upload, received } = self.state else {
             return Err(PlanRejected::NoUpload);
         };
-        if chunk.index < next_chunk {
-            return Ok(ChunkOutcome::Duplicate);
-        }
-        if chunk.index > next_chunk {
+        if chunk.offset > received {
             return Err(PlanRejected::OutOfOrderChunk {
-                expected: next_chunk,
-                found: chunk.index,
+                expected: received,
+                found: chunk.offset,
             });
         }
-        let after = self.bytes.len() + chunk.data.len();
-        // Too many bytes, or a short chunk before the end: this upload is broken.
-        if after > upload.plan_len as usize {
+        let end = u64::from(chunk.offset) + chunk.data.len() as u64;
+        if end > u64::from(upload.plan_len) {
             self.clear();
             return Err(PlanRejected::ChunkOverflow {
                 declared: upload.plan_len,
             });
         }
-        if chunk.data.len() < CHUNK_LEN && after != upload.plan_len as usize {
-            self.clear();
-            return Err(PlanRejected::ShortChunk {
-                index: chunk.index,
-                len: chunk.data.len() as u16,
-            });
-        }
-        if self.bytes.extend_from_slice(&chunk.data).is_err() {
+        let skip = (received - chunk.offset) as usize;
+        let Some(new) = chunk.data.get(skip..).filter(|new| !new.is_empty()) else {
+            return Ok(ChunkOutcome::Duplicate);
+        };
+        if self.bytes.extend_from_slice(new).is_err() {
             // `begin` checked the length against N; unreachable, but never panic.
             self.clear();
             return Err(PlanRejected::DoesNotFit {
@@ -139,7 +147,7 @@ impl<const N: usize> PlanStore<N> {
         }
         self.state = StoreState::Receiving {
             upload,
-            next_chunk: next_chunk.saturating_add(1),
+            received: end as u32,
         };
         Ok(ChunkOutcome::Stored)
     }

@@ -1,23 +1,41 @@
 //! The host's side of an upload, without I/O: which request to send, what to make of each
-//! answer, when to give up. `regrasp push` drives it over a serial port; the tests drive it
-//! against a [`crate::controller::Controller`] in memory through a lossy link.
+//! answer, how long a chunk the link bears. `regrasp push` drives it over a serial port; the
+//! tests drive it against a [`crate::controller::Controller`] in memory through a lossy link.
 //!
 //! ```text
 //! loop {
 //!     let Some(request) = uploader.request() else { break };    // None once done
 //!     send(encode_frame(request));
 //!     match receive_until(timeout) {
+//!         Some(Nak) | Some(damaged frame) => uploader.on_damaged(), // resend now, shorter
 //!         Some(msg) => uploader.on_reply(&msg)?,                 // progress, or a refusal
-//!         None => uploader.on_timeout()?,                        // resend the same request
+//!         None => uploader.on_timeout(),                         // resend, shorter
 //!     }
 //! }
 //! ```
 //!
 //! Sequence: hello (version and schema checked, and the plan checked against the controller's
-//! capacity before a byte of it is sent), begin, chunks `0..`, commit. Stop-and-wait: one
-//! request in flight; a timeout resends it with the same id, which the controller answers from
+//! capacity before a byte of it is sent), begin, chunks, commit. Stop-and-wait: one request in
+//! flight; a resend of the same request keeps its id, which the controller answers from
 //! memory if it had carried it out already. Answers with another id (late answers to an
 //! earlier attempt) are ignored.
+//!
+//! **Chunks sized to the link.** A frame is lost when any of its bytes is damaged, so on a
+//! link that damages a fraction `e` of bytes a frame of `n` bytes gets through with
+//! probability `(1 - e)^n`: at `e` = 1.5 %, a 200-byte chunk 3 times in 100, a 30-byte one
+//! 60 times. Each chunk starts where the controller's last acknowledgement says its bytes end
+//! (`received`), so its length is free: [`ChunkLen`] halves it on every lost or damaged
+//! attempt (down to [`MIN_CHUNK_LEN`]) and doubles it after [`GROW_AFTER`] clean ones in a
+//! row (up to [`CHUNK_LEN`]). A clean link keeps 200-byte chunks; a damaged one settles
+//! where frames get through.
+//!
+//! **Giving up** is the caller's: the uploader never stops trying. The host gives up on a
+//! controller that sends nothing at all for a while, and bounds the whole upload by a time
+//! budget (see `regrasp_host::transport::session`), saying which of the two it was.
+//!
+//! **Resuming.** A begin with the header of the upload the controller has in progress keeps
+//! its bytes ([`Ack::UploadOpen`]'s `received`): a new upload of the same plan after a cut
+//! link sends only the rest.
 
 use crate::frame::{crc32, encode_frame, MAX_FRAME_LEN};
 use crate::messages::{
@@ -26,8 +44,56 @@ use crate::messages::{
 };
 use crate::plan::{PlanRejected, PlanView};
 
-/// Default attempts per request before [`UploadError::NoResponse`].
-pub const DEFAULT_ATTEMPTS: u8 = 8;
+/// The shortest chunk the uploader cuts down to: below it the frame's own 12 or so bytes
+/// (id, offset, CRC, COBS, delimiters) are most of what is sent.
+pub const MIN_CHUNK_LEN: u16 = 8;
+
+/// Clean chunks in a row after which the chunk length doubles.
+pub const GROW_AFTER: u8 = 4;
+
+/// The chunk length for the next chunk, adapted to the link (see the module documentation).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ChunkLen {
+    len: u16,
+    clean_in_a_row: u8,
+}
+
+impl Default for ChunkLen {
+    fn default() -> Self {
+        Self::starting_at(CHUNK_LEN as u16)
+    }
+}
+
+impl ChunkLen {
+    /// Starts at `len` bytes, brought within [`MIN_CHUNK_LEN`]..=[`CHUNK_LEN`].
+    pub fn starting_at(len: u16) -> Self {
+        Self {
+            len: len.clamp(MIN_CHUNK_LEN, CHUNK_LEN as u16),
+            clean_in_a_row: 0,
+        }
+    }
+
+    /// The length now.
+    pub fn get(&self) -> u16 {
+        self.len
+    }
+
+    /// A chunk got through on its first attempt.
+    pub fn on_clean(&mut self) {
+        self.clean_in_a_row = self.clean_in_a_row.saturating_add(1);
+        if self.clean_in_a_row >= GROW_AFTER {
+            self.len = self.len.saturating_mul(2).min(CHUNK_LEN as u16);
+            self.clean_in_a_row = 0;
+        }
+    }
+
+    /// An attempt was lost or damaged.
+    pub fn on_loss(&mut self) {
+        self.len = (self.len / 2).max(MIN_CHUNK_LEN);
+        self.clean_in_a_row = 0;
+    }
+}
 
 /// Where an upload is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,12 +103,24 @@ pub enum Phase {
     Handshake,
     /// Sending the upload header.
     Begin,
-    /// Sending chunk `n`.
-    Chunk(u16),
+    /// Sending the chunk starting at this plan byte.
+    Chunk(u32),
     /// Asking the controller to commit.
     Commit,
     /// The plan is committed.
     Done,
+}
+
+impl core::fmt::Display for Phase {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Handshake => f.write_str("the handshake"),
+            Self::Begin => f.write_str("the upload's begin"),
+            Self::Chunk(at) => write!(f, "the chunk at plan byte {at}"),
+            Self::Commit => f.write_str("the commit"),
+            Self::Done => f.write_str("the end of the upload"),
+        }
+    }
 }
 
 /// Why an upload failed.
@@ -52,8 +130,6 @@ pub enum Phase {
 pub enum UploadError {
     /// The plan given to the uploader is not a valid plan.
     InvalidPlan(PlanRejected),
-    /// More chunks than chunk indices (a plan above 13 MB).
-    PlanTooLong,
     /// The controller speaks another protocol version or schema.
     Handshake(HandshakeError),
     /// The controller's store is smaller than the plan.
@@ -77,12 +153,12 @@ pub enum UploadError {
         /// Why.
         reason: Refusal,
     },
-    /// No answer after every attempt.
-    NoResponse {
-        /// Where.
-        phase: Phase,
-        /// Attempts made.
-        attempts: u8,
+    /// The controller acknowledged holding more bytes than the plan has.
+    BadProgress {
+        /// What it reported.
+        received: u32,
+        /// The plan's length.
+        len: u32,
     },
     /// The controller committed a different plan than the one sent.
     WrongCommit {
@@ -95,7 +171,6 @@ impl core::fmt::Display for UploadError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::InvalidPlan(why) => write!(f, "invalid plan: {why}"),
-            Self::PlanTooLong => f.write_str("plan too long for the upload's chunk numbering"),
             Self::Handshake(why) => write!(f, "{why}"),
             Self::DoesNotFit { len, capacity } => write!(
                 f,
@@ -106,11 +181,11 @@ impl core::fmt::Display for UploadError {
                 "the plan drives {joints} joints, the controller at most {max}"
             ),
             Self::Refused { phase, reason } => {
-                write!(f, "the controller refused during {phase:?}: {reason}")
+                write!(f, "the controller refused {phase}: {reason}")
             }
-            Self::NoResponse { phase, attempts } => write!(
+            Self::BadProgress { received, len } => write!(
                 f,
-                "no answer from the controller during {phase:?} after {attempts} attempts"
+                "the controller reports holding {received} bytes of a {len}-byte plan"
             ),
             Self::WrongCommit { summary } => write!(
                 f,
@@ -141,18 +216,29 @@ pub enum Progress {
     Done(PlanSummary),
 }
 
+/// Resends of the upload's requests, by cause.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Resends {
+    /// After a timeout (nothing came back in time).
+    pub timeouts: u32,
+    /// After a sign of damage (a [`CtrlMsg::Nak`], or a frame that failed its checks).
+    pub damaged: u32,
+}
+
 /// The host's upload state machine (see the module documentation).
 #[derive(Clone, Debug)]
 pub struct Uploader<'a> {
     plan: &'a [u8],
     upload: UploadHeader,
-    chunks: u16,
     joints: u8,
     phase: Phase,
     next_id: u16,
     in_flight: Option<Request>,
-    attempts: u8,
-    max_attempts: u8,
+    /// Whether the request in flight has been sent more than once.
+    resent: bool,
+    chunk_len: ChunkLen,
+    resends: Resends,
     controller: Option<HelloReply>,
 }
 
@@ -161,8 +247,6 @@ impl<'a> Uploader<'a> {
     /// request ids start at `first_id`.
     pub fn new(plan: &'a [u8], first_id: u16) -> Result<Self, UploadError> {
         let view = PlanView::parse(plan).map_err(UploadError::InvalidPlan)?;
-        let chunks =
-            u16::try_from(plan.len().div_ceil(CHUNK_LEN)).map_err(|_| UploadError::PlanTooLong)?;
         Ok(Self {
             plan,
             upload: UploadHeader {
@@ -170,20 +254,21 @@ impl<'a> Uploader<'a> {
                 plan_len: view.header().plan_len,
                 plan_crc: crc32(plan),
             },
-            chunks,
             joints: view.header().joint_count,
             phase: Phase::Handshake,
             next_id: first_id,
             in_flight: None,
-            attempts: 0,
-            max_attempts: DEFAULT_ATTEMPTS,
+            resent: false,
+            chunk_len: ChunkLen::default(),
+            resends: Resends::default(),
             controller: None,
         })
     }
 
-    /// Attempts per request (at least 1) before giving up.
-    pub fn with_max_attempts(mut self, attempts: u8) -> Self {
-        self.max_attempts = attempts.max(1);
+    /// Starts with chunks of `len` bytes (e.g. what a link test found usable) instead of
+    /// [`CHUNK_LEN`].
+    pub fn with_chunk_len(mut self, len: u16) -> Self {
+        self.chunk_len = ChunkLen::starting_at(len);
         self
     }
 
@@ -202,9 +287,20 @@ impl<'a> Uploader<'a> {
         &self.upload
     }
 
-    /// Chunks in the upload.
-    pub fn chunk_count(&self) -> u16 {
-        self.chunks
+    /// The length of the next new chunk.
+    pub fn chunk_len(&self) -> u16 {
+        self.chunk_len.get()
+    }
+
+    /// Resends so far, by cause.
+    pub fn resends(&self) -> Resends {
+        self.resends
+    }
+
+    /// Whether the request in flight has been sent more than once (its answer's delay then
+    /// says nothing about the link's round trip: which attempt does it answer?).
+    pub fn resent(&self) -> bool {
+        self.resent
     }
 
     /// The id the next request after the upload may use.
@@ -212,19 +308,20 @@ impl<'a> Uploader<'a> {
         self.next_id
     }
 
-    /// The request to send now: the same one until it is answered (resend it after a
-    /// timeout). `None` once the plan is committed.
+    /// The request to send now: the same one until it is answered or found lost (after
+    /// [`Uploader::on_timeout`] or [`Uploader::on_damaged`] a chunk may come back shorter,
+    /// under a new id). `None` once the plan is committed.
     pub fn request(&mut self) -> Option<&Request> {
         if self.in_flight.is_none() {
             let msg = match self.phase {
                 Phase::Handshake => HostMsg::Hello(Hello::OURS),
                 Phase::Begin => HostMsg::BeginUpload(self.upload),
-                Phase::Chunk(index) => {
-                    let start = usize::from(index) * CHUNK_LEN;
-                    let end = (start + CHUNK_LEN).min(self.plan.len());
+                Phase::Chunk(offset) => {
+                    let start = offset as usize;
+                    let end = (start + usize::from(self.chunk_len.get())).min(self.plan.len());
                     let bytes = self.plan.get(start..end).unwrap_or(&[]);
                     let data = heapless::Vec::from_slice(bytes).unwrap_or_default();
-                    HostMsg::Chunk(Chunk { index, data })
+                    HostMsg::Chunk(Chunk { offset, data })
                 }
                 Phase::Commit => HostMsg::Commit {
                     plan_id: self.upload.plan_id,
@@ -238,23 +335,32 @@ impl<'a> Uploader<'a> {
         self.in_flight.as_ref()
     }
 
-    /// Bytes of the plan acknowledged so far.
-    fn sent(&self) -> u32 {
-        let chunks_done = match self.phase {
+    /// Bytes of the plan the controller acknowledged holding so far.
+    pub fn acknowledged(&self) -> u32 {
+        match self.phase {
             Phase::Handshake | Phase::Begin => 0,
-            Phase::Chunk(n) => u32::from(n),
-            Phase::Commit | Phase::Done => u32::from(self.chunks),
-        };
-        (chunks_done * CHUNK_LEN as u32).min(self.upload.plan_len)
+            Phase::Chunk(offset) => offset,
+            Phase::Commit | Phase::Done => self.upload.plan_len,
+        }
     }
 
     fn advance(&mut self, phase: Phase) -> Progress {
         self.phase = phase;
         self.in_flight = None;
-        self.attempts = 0;
+        self.resent = false;
         Progress::Advanced {
-            sent: self.sent(),
+            sent: self.acknowledged(),
             total: self.upload.plan_len,
+        }
+    }
+
+    /// The phase after the controller acknowledged holding `received` bytes.
+    fn after_received(&self, received: u32) -> Result<Phase, UploadError> {
+        let len = self.upload.plan_len;
+        match received {
+            r if r > len => Err(UploadError::BadProgress { received, len }),
+            r if r == len => Ok(Phase::Commit),
+            r => Ok(Phase::Chunk(r)),
         }
     }
 
@@ -290,6 +396,18 @@ impl<'a> Uploader<'a> {
                 }
                 Ok(self.advance(Phase::Begin))
             }
+            // The controller holds fewer bytes than acknowledged before (it cannot, but if
+            // it did, the upload would go on from where it really is).
+            (
+                Phase::Chunk(_),
+                CtrlMsg::Refused {
+                    id: rid,
+                    reason: Refusal::Plan(PlanRejected::OutOfOrderChunk { expected, .. }),
+                },
+            ) if *rid == id => {
+                let next = self.after_received(*expected)?;
+                Ok(self.advance(next))
+            }
             (phase, CtrlMsg::Refused { id: rid, reason }) if *rid == id => {
                 Err(UploadError::Refused {
                     phase,
@@ -300,26 +418,24 @@ impl<'a> Uploader<'a> {
                 Phase::Begin,
                 CtrlMsg::Ack {
                     id: rid,
-                    ack: Ack::Done,
+                    ack: Ack::UploadOpen { received },
                 },
-            ) if *rid == id => Ok(self.advance(if self.chunks == 0 {
-                Phase::Commit
-            } else {
-                Phase::Chunk(0)
-            })),
+            ) if *rid == id => {
+                let next = self.after_received(*received)?;
+                Ok(self.advance(next))
+            }
             (
-                Phase::Chunk(n),
+                Phase::Chunk(_),
                 CtrlMsg::Ack {
                     id: rid,
-                    ack: Ack::ChunkStored { index, .. },
+                    ack: Ack::ChunkStored { received, .. },
                 },
-            ) if *rid == id && *index == n => {
-                let next = n.saturating_add(1);
-                Ok(self.advance(if next >= self.chunks {
-                    Phase::Commit
-                } else {
-                    Phase::Chunk(next)
-                }))
+            ) if *rid == id => {
+                let next = self.after_received(*received)?;
+                if !self.resent {
+                    self.chunk_len.on_clean();
+                }
+                Ok(self.advance(next))
             }
             (
                 Phase::Commit,
@@ -340,20 +456,38 @@ impl<'a> Uploader<'a> {
         }
     }
 
-    /// No answer came in time: the same request is to be sent again, unless every attempt is
-    /// used up.
-    pub fn on_timeout(&mut self) -> Result<(), UploadError> {
-        if self.phase == Phase::Done {
-            return Ok(());
+    /// No answer came in time: the request is to be sent again (a chunk shorter, as a new
+    /// request, when it can be).
+    pub fn on_timeout(&mut self) {
+        if self.phase != Phase::Done {
+            self.resends.timeouts = self.resends.timeouts.saturating_add(1);
+            self.on_loss();
         }
-        self.attempts = self.attempts.saturating_add(1);
-        if self.attempts >= self.max_attempts {
-            return Err(UploadError::NoResponse {
-                phase: self.phase,
-                attempts: self.attempts,
+    }
+
+    /// The controller said it threw a frame of ours away ([`CtrlMsg::Nak`]), or a frame from
+    /// it failed its checks (perhaps the answer): the request is to be sent again now, as for
+    /// a timeout.
+    pub fn on_damaged(&mut self) {
+        if self.phase != Phase::Done {
+            self.resends.damaged = self.resends.damaged.saturating_add(1);
+            self.on_loss();
+        }
+    }
+
+    fn on_loss(&mut self) {
+        self.resent = true;
+        if let Phase::Chunk(_) = self.phase {
+            let before = self.chunk_len.get();
+            self.chunk_len.on_loss();
+            let shorter = self.chunk_len.get() < before;
+            let longer_than_rest = self.in_flight.as_ref().is_some_and(|r| {
+                matches!(&r.msg, HostMsg::Chunk(c) if c.data.len() > usize::from(self.chunk_len.get()))
             });
+            if shorter && longer_than_rest {
+                self.in_flight = None; // rebuilt shorter, under a new id
+            }
         }
-        Ok(())
     }
 }
 
@@ -405,9 +539,13 @@ pub fn wire_cost(plan: &[u8]) -> Result<WireCost, UploadError> {
             HostMsg::Chunk(c) => CtrlMsg::Ack {
                 id: request.id,
                 ack: Ack::ChunkStored {
-                    index: c.index,
+                    received: c.offset + c.data.len() as u32,
                     duplicate: false,
                 },
+            },
+            HostMsg::BeginUpload(_) => CtrlMsg::Ack {
+                id: request.id,
+                ack: Ack::UploadOpen { received: 0 },
             },
             HostMsg::Commit { .. } => CtrlMsg::Ack {
                 id: request.id,
@@ -426,6 +564,7 @@ pub fn wire_cost(plan: &[u8]) -> Result<WireCost, UploadError> {
     Ok(cost)
 }
 
+/// A frame's bytes on the wire: the frame and the separator sent before it.
 fn frame_len<T: serde::Serialize>(msg: &T, frame: &mut [u8]) -> u32 {
-    encode_frame(msg, frame).map_or(0, |n| n as u32)
+    encode_frame(msg, frame).map_or(0, |n| n as u32 + 1)
 }

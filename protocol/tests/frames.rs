@@ -7,9 +7,9 @@ use regrasp_protocol::frame::{
 use regrasp_protocol::messages::*;
 use regrasp_protocol::plan::PlanRejected;
 
-fn chunk(index: u16, len: usize, fill: u8) -> HostMsg {
+fn chunk(offset: u32, len: usize, fill: u8) -> HostMsg {
     HostMsg::Chunk(Chunk {
-        index,
+        offset,
         data: heapless::Vec::from_slice(&vec![fill; len]).unwrap(),
     })
 }
@@ -29,7 +29,7 @@ fn status(fill: u32) -> Status {
             bad_crc: fill,
             decode: fill,
         },
-        next_chunk: Some(u16::MAX),
+        received: Some(u32::MAX),
     }
 }
 
@@ -50,7 +50,7 @@ fn every_request() -> Vec<Request> {
             plan_len: u32::MAX,
             plan_crc: u32::MAX,
         }),
-        chunk(u16::MAX, CHUNK_LEN, 0xFF),
+        chunk(u32::MAX, CHUNK_LEN, 0xFF),
         chunk(0, 0, 0),
         chunk(7, CHUNK_LEN, 0x00),
         HostMsg::Commit { plan_id: u32::MAX },
@@ -90,7 +90,7 @@ fn every_reply() -> Vec<CtrlMsg> {
         }),
         Refusal::Plan(PlanRejected::OutOfOrderChunk {
             expected: 1,
-            found: u16::MAX,
+            found: u32::MAX,
         }),
         Refusal::NoPlan,
         Refusal::Busy {
@@ -123,9 +123,17 @@ fn every_reply() -> Vec<CtrlMsg> {
         CtrlMsg::Ack {
             id: 3,
             ack: Ack::ChunkStored {
-                index: u16::MAX,
+                received: u32::MAX,
                 duplicate: true,
             },
+        },
+        CtrlMsg::Ack {
+            id: 5,
+            ack: Ack::UploadOpen { received: u32::MAX },
+        },
+        CtrlMsg::Nak {
+            rejected: u32::MAX,
+            accepted: 0,
         },
         CtrlMsg::Ack {
             id: 4,
@@ -380,10 +388,10 @@ fn controller_refuses_everything_but_hello_before_a_matching_handshake() {
 
 #[test]
 fn a_hello_from_a_future_build_still_decodes_and_is_refused_by_version() {
-    // Request { id: 5, msg: variant 0 Hello { version: 2, schema: 0x12345678 } } as a future
+    // Request { id: 5, msg: variant 0 Hello { version: 9, schema: 0x12345678 } } as a future
     // build writes it (the frozen prefix), by hand: varint id, variant 0, varint version,
     // varint schema.
-    let mut raw = vec![5u8, 0, 2];
+    let mut raw = vec![5u8, 0, 9];
     let mut schema = 0x1234_5678u32;
     while schema >= 0x80 {
         raw.push((schema as u8) | 0x80);
@@ -398,7 +406,7 @@ fn a_hello_from_a_future_build_still_decodes_and_is_refused_by_version() {
         hello.check(),
         Err(HandshakeError::VersionMismatch {
             ours: PROTOCOL_VERSION,
-            theirs: 2
+            theirs: 9
         })
     );
 }
@@ -406,8 +414,8 @@ fn a_hello_from_a_future_build_still_decodes_and_is_refused_by_version() {
 /// The postcard bytes of a canonical instance of every message, and the schema hash they were
 /// pinned with. If a message's layout changes, update [`SCHEMA`] (and, if old peers break,
 /// [`PROTOCOL_VERSION`]) *and then* these two numbers.
-const PINNED_SCHEMA_HASH: u32 = 0x2930_739C;
-const PINNED_ENCODINGS_CRC: u32 = 0x487F_85EF;
+const PINNED_SCHEMA_HASH: u32 = 0x4961_E3D8;
+const PINNED_ENCODINGS_CRC: u32 = 0x4281_48BD;
 
 #[test]
 fn canonical_encodings_are_pinned() {
@@ -440,11 +448,11 @@ fn arb_request() -> impl Strategy<Value = Request> {
             }
         )),
         (
-            any::<u16>(),
+            any::<u32>(),
             prop::collection::vec(any::<u8>(), 0..=CHUNK_LEN)
         )
-            .prop_map(|(index, data)| HostMsg::Chunk(Chunk {
-                index,
+            .prop_map(|(offset, data)| HostMsg::Chunk(Chunk {
+                offset,
                 data: heapless::Vec::from_slice(&data).unwrap()
             })),
         any::<u32>().prop_map(|plan_id| HostMsg::Commit { plan_id }),

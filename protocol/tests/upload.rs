@@ -10,7 +10,9 @@ use regrasp_protocol::frame::{encode_frame, FeedResult, FrameAccumulator, MAX_FR
 use regrasp_protocol::messages::*;
 use regrasp_protocol::plan::*;
 use regrasp_protocol::store::{ChunkOutcome, PlanStore, StoreState};
-use regrasp_protocol::upload::{wire_cost, Phase, Progress, UploadError, Uploader};
+use regrasp_protocol::upload::{
+    wire_cost, ChunkLen, Phase, Progress, UploadError, Uploader, GROW_AFTER, MIN_CHUNK_LEN,
+};
 
 /// A plan of `joints` joints and `n` keyframes 3 ticks apart, a few hundred units of motion.
 fn plan(joints: usize, n: u32, id: u32) -> Vec<u8> {
@@ -105,21 +107,43 @@ impl Link {
     }
 }
 
+/// Why [`upload_through`] ended without a commit.
+#[derive(Debug, PartialEq)]
+enum Failed {
+    /// The uploader's error.
+    Upload(UploadError),
+    /// `attempts` timeouts in a row at `phase` (the host's give-up rule, here by count).
+    Silent { phase: Phase },
+}
+
 /// Runs an upload of `plan` through `link` into `controller`; a request whose answer does not
-/// arrive counts as a timeout. Returns the uploader's verdict.
+/// arrive counts as a timeout, and `attempts` of those in a row end it. Returns the verdict
+/// and the chunk lengths sent.
 fn upload_through<const N: usize>(
     plan: &[u8],
     controller: &mut Controller<N>,
     link: &mut Link,
     attempts: u8,
-) -> Result<PlanSummary, UploadError> {
-    let mut up = Uploader::new(plan, 100)
-        .unwrap()
-        .with_max_attempts(attempts);
+) -> Result<PlanSummary, Failed> {
+    upload_logged(plan, controller, link, attempts, &mut Vec::new())
+}
+
+fn upload_logged<const N: usize>(
+    plan: &[u8],
+    controller: &mut Controller<N>,
+    link: &mut Link,
+    attempts: u8,
+    chunk_lens: &mut Vec<usize>,
+) -> Result<PlanSummary, Failed> {
+    let mut up = Uploader::new(plan, 100).unwrap();
+    let mut silent = 0;
     let mut to_ctrl = FrameAccumulator::new();
     let mut to_host = FrameAccumulator::new();
     for _ in 0..100_000 {
         let Some(req) = up.request() else { break };
+        if let HostMsg::Chunk(c) = &req.msg {
+            chunk_lens.push(c.data.len());
+        }
         // A leading zero flushes whatever half frame a lost byte left behind.
         let mut wire = vec![0u8];
         wire.extend(frame(req));
@@ -132,14 +156,20 @@ fn upload_through<const N: usize>(
         let mut back = vec![0u8];
         back.extend(link.carry(&answers));
         for msg in decode_all::<CtrlMsg>(&mut to_host, &back) {
-            match up.on_reply(&msg)? {
+            match up.on_reply(&msg).map_err(Failed::Upload)? {
                 Progress::Done(summary) => return Ok(summary),
                 Progress::Advanced { .. } => progressed = true,
                 Progress::Ignored => {}
             }
         }
-        if !progressed {
-            up.on_timeout()?;
+        if progressed {
+            silent = 0;
+        } else {
+            silent += 1;
+            if silent >= attempts {
+                return Err(Failed::Silent { phase: up.phase() });
+            }
+            up.on_timeout();
         }
     }
     panic!("upload did not end")
@@ -176,16 +206,16 @@ fn a_plan_larger_than_the_store_is_refused_at_the_handshake_before_any_chunk() {
     let err = upload_through(&bytes, &mut c, &mut link, 3).unwrap_err();
     assert_eq!(
         err,
-        UploadError::DoesNotFit {
+        Failed::Upload(UploadError::DoesNotFit {
             len: bytes.len() as u32,
             capacity: 1024
-        }
+        })
     );
     assert_eq!(c.store().state(), StoreState::Empty);
 }
 
 #[test]
-fn a_silent_controller_is_reported_after_the_stated_number_of_attempts() {
+fn a_silent_controller_leaves_the_uploader_at_the_handshake_resending_the_same_hello() {
     let bytes = plan(2, 5, 1);
     let mut c: Controller<1024> = Controller::new();
     let mut link = Link {
@@ -196,11 +226,17 @@ fn a_silent_controller_is_reported_after_the_stated_number_of_attempts() {
     };
     assert_eq!(
         upload_through(&bytes, &mut c, &mut link, 4).unwrap_err(),
-        UploadError::NoResponse {
-            phase: Phase::Handshake,
-            attempts: 4
+        Failed::Silent {
+            phase: Phase::Handshake
         }
     );
+    let mut up = Uploader::new(&bytes, 9).unwrap();
+    let first = up.request().cloned();
+    up.on_timeout();
+    up.on_damaged();
+    assert_eq!(up.request().cloned(), first, "a hello is resent as it was");
+    assert_eq!(up.resends().timeouts, 1);
+    assert_eq!(up.resends().damaged, 1);
 }
 
 #[test]
@@ -214,7 +250,7 @@ fn the_store_takes_chunks_in_order_acks_repeats_and_refuses_gaps() {
     };
     store.begin(&up).unwrap();
     let chunk = |i: usize| Chunk {
-        index: i as u16,
+        offset: (i * CHUNK_LEN) as u32,
         data: heapless::Vec::from_slice(
             &bytes[i * CHUNK_LEN..((i + 1) * CHUNK_LEN).min(bytes.len())],
         )
@@ -225,8 +261,8 @@ fn the_store_takes_chunks_in_order_acks_repeats_and_refuses_gaps() {
     assert_eq!(
         store.chunk(&chunk(2)),
         Err(PlanRejected::OutOfOrderChunk {
-            expected: 1,
-            found: 2
+            expected: CHUNK_LEN as u32,
+            found: 2 * CHUNK_LEN as u32
         })
     );
     assert_eq!(store.plan(), None, "nothing is playable before commit");
@@ -489,9 +525,11 @@ fn the_wire_cost_counts_every_frame_of_a_clean_upload() {
     let cost = wire_cost(&bytes).unwrap();
     let chunks = bytes.len().div_ceil(CHUNK_LEN) as u32;
     assert_eq!(cost.exchanges, chunks + 3);
-    // Each full chunk frame carries 200 data bytes plus at most 12 bytes of framing.
+    // Each full chunk frame carries 200 data bytes plus at most 17 bytes of framing: the
+    // separator before it, id (up to 3 varint bytes), variant, offset (up to 5), length (2),
+    // CRC (4), COBS overhead (1 for 254 bytes) and the terminator.
     assert!(cost.host_bytes as usize >= bytes.len());
-    assert!((cost.host_bytes as usize) < bytes.len() + 12 * (chunks as usize + 3));
+    assert!((cost.host_bytes as usize) < bytes.len() + 17 * (chunks as usize + 3));
     // 115200 baud is 11520 bytes a second.
     let us = cost.micros(115_200, 0);
     let expected = (cost.host_bytes + cost.controller_bytes) as u64 * 1_000_000 / 11_520;
@@ -518,6 +556,189 @@ fn at_a_tenth_of_a_percent_of_dropped_duplicated_and_flipped_bytes_the_upload_st
     }
 }
 
+#[test]
+fn chunks_shrink_while_frames_are_lost_and_grow_back_to_the_most_a_frame_holds() {
+    let mut len = ChunkLen::default();
+    assert_eq!(len.get(), CHUNK_LEN as u16);
+    for want in [100, 50, 25, 12, MIN_CHUNK_LEN, MIN_CHUNK_LEN] {
+        len.on_loss();
+        assert_eq!(len.get(), want);
+    }
+    // Doubling after GROW_AFTER clean chunks in a row; a loss in between starts the count
+    // again.
+    for _ in 0..GROW_AFTER - 1 {
+        len.on_clean();
+    }
+    len.on_loss();
+    assert_eq!(len.get(), MIN_CHUNK_LEN);
+    let mut grown = vec![];
+    for _ in 0..6 * u32::from(GROW_AFTER) {
+        len.on_clean();
+        grown.push(len.get());
+    }
+    assert_eq!(grown.last(), Some(&(CHUNK_LEN as u16)));
+    assert!(grown.windows(2).all(|w| w[1] >= w[0]));
+    assert_eq!(ChunkLen::starting_at(3).get(), MIN_CHUNK_LEN);
+    assert_eq!(ChunkLen::starting_at(999).get(), CHUNK_LEN as u16);
+}
+
+#[test]
+fn on_a_damaging_link_the_upload_cuts_its_chunks_and_still_commits_the_exact_plan() {
+    // 1 % of bytes dropped, 1 % bit-flipped, 1 % duplicated, each way: a 212-byte frame
+    // gets through about once in 600 tries, a 20-byte one about half the time.
+    let bytes = plan(20, 300, 79);
+    for seed in 1..=5u64 {
+        let mut c: Controller<16384> = Controller::new();
+        let mut link = Link {
+            state: seed.wrapping_mul(0x2545_F491_4F6C_DD1D),
+            drop: 10,
+            duplicate: 10,
+            flip: 10,
+        };
+        let mut lens = Vec::new();
+        upload_logged(&bytes, &mut c, &mut link, 60, &mut lens).unwrap();
+        assert_eq!(c.store().plan().unwrap().bytes(), &bytes[..], "seed {seed}");
+        let mut sorted = lens.clone();
+        sorted.sort_unstable();
+        let median = sorted[sorted.len() / 2];
+        assert!(
+            (usize::from(MIN_CHUNK_LEN)..=64).contains(&median),
+            "seed {seed}: median chunk {median} bytes"
+        );
+    }
+    // A clean link keeps full chunks throughout.
+    let mut c: Controller<16384> = Controller::new();
+    let mut clean = Link {
+        state: 1,
+        drop: 0,
+        duplicate: 0,
+        flip: 0,
+    };
+    let mut lens = Vec::new();
+    upload_logged(&bytes, &mut c, &mut clean, 3, &mut lens).unwrap();
+    assert!(lens[..lens.len() - 1].iter().all(|&l| l == CHUNK_LEN));
+}
+
+#[test]
+fn a_begin_with_the_header_of_the_upload_in_progress_resumes_it_where_it_was_cut() {
+    let bytes = plan(20, 300, 80);
+    let header = UploadHeader {
+        plan_id: 80,
+        plan_len: bytes.len() as u32,
+        plan_crc: regrasp_protocol::frame::crc32(&bytes),
+    };
+    let mut c: Controller<16384> = Controller::new();
+    connect(&mut c);
+    let ask = |c: &mut Controller<16384>, id: u16, msg: HostMsg| {
+        c.handle(&Request { id, msg }, 0, &[]).reply
+    };
+    assert_eq!(
+        ask(&mut c, 1, HostMsg::BeginUpload(header)),
+        CtrlMsg::Ack {
+            id: 1,
+            ack: Ack::UploadOpen { received: 0 }
+        }
+    );
+    // 1000 bytes in chunks of 100, then the link is cut.
+    for k in 0..10u16 {
+        let at = usize::from(k) * 100;
+        let chunk = Chunk {
+            offset: at as u32,
+            data: heapless::Vec::from_slice(&bytes[at..at + 100]).unwrap(),
+        };
+        assert_eq!(
+            ask(&mut c, 10 + k, HostMsg::Chunk(chunk)),
+            CtrlMsg::Ack {
+                id: 10 + k,
+                ack: Ack::ChunkStored {
+                    received: (at + 100) as u32,
+                    duplicate: false
+                }
+            }
+        );
+    }
+    // A new uploader (a new `regrasp push` of the same plan) resumes at byte 1000.
+    let mut up = Uploader::new(&bytes, 50).unwrap();
+    let mut first_offset = None;
+    loop {
+        let Some(req) = up.request().cloned() else {
+            break;
+        };
+        if let (None, HostMsg::Chunk(ch)) = (first_offset, &req.msg) {
+            first_offset = Some(ch.offset);
+        }
+        let reply = c.handle(&req, 0, &[]).reply;
+        if let Progress::Done(_) = up.on_reply(&reply).unwrap() {
+            break;
+        }
+    }
+    assert_eq!(first_offset, Some(1000));
+    assert_eq!(c.store().plan().unwrap().bytes(), &bytes[..]);
+    // Another plan's header starts afresh.
+    let other = UploadHeader {
+        plan_crc: header.plan_crc ^ 1,
+        ..header
+    };
+    assert_eq!(
+        ask(&mut c, 99, HostMsg::BeginUpload(other)),
+        CtrlMsg::Ack {
+            id: 99,
+            ack: Ack::UploadOpen { received: 0 }
+        }
+    );
+}
+
+#[test]
+fn a_chunk_overlapping_what_the_store_holds_adds_only_its_new_bytes() {
+    // A retry cut shorter or longer than the first attempt: the store keeps the plan's bytes
+    // in order whatever the lengths.
+    let bytes = plan(4, 200, 81);
+    let mut store: PlanStore<8192> = PlanStore::new();
+    let up = UploadHeader {
+        plan_id: 81,
+        plan_len: bytes.len() as u32,
+        plan_crc: regrasp_protocol::frame::crc32(&bytes),
+    };
+    store.begin(&up).unwrap();
+    let chunk = |from: usize, to: usize| Chunk {
+        offset: from as u32,
+        data: heapless::Vec::from_slice(&bytes[from..to]).unwrap(),
+    };
+    assert_eq!(store.chunk(&chunk(0, 150)), Ok(ChunkOutcome::Stored));
+    assert_eq!(store.chunk(&chunk(0, 50)), Ok(ChunkOutcome::Duplicate));
+    assert_eq!(store.chunk(&chunk(100, 300)), Ok(ChunkOutcome::Stored));
+    assert_eq!(
+        store.chunk(&chunk(300, 300)),
+        Ok(ChunkOutcome::Duplicate),
+        "empty"
+    );
+    let mut at = 300;
+    while at < bytes.len() {
+        let to = (at + 37).min(bytes.len());
+        store.chunk(&chunk(at, to)).unwrap();
+        at = to;
+    }
+    assert_eq!(store.commit(81).unwrap().plan_len, bytes.len() as u32);
+    assert_eq!(store.plan().unwrap().bytes(), &bytes[..]);
+    // Past the declared length: the upload is broken.
+    store.begin(&UploadHeader { plan_id: 2, ..up }).unwrap();
+    let past = Chunk {
+        offset: 0,
+        data: heapless::Vec::from_slice(&vec![0u8; 200]).unwrap(),
+    };
+    let short = UploadHeader {
+        plan_id: 3,
+        plan_len: 100,
+        ..up
+    };
+    store.begin(&short).unwrap();
+    assert_eq!(
+        store.chunk(&past),
+        Err(PlanRejected::ChunkOverflow { declared: 100 })
+    );
+    assert_eq!(store.state(), StoreState::Empty);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
@@ -541,7 +762,7 @@ proptest! {
             (Err(_), None) => {}
             // The commit's answer was lost for good: the controller has the exact plan,
             // the host reports failure. Still never a different plan.
-            (Err(UploadError::NoResponse { phase: Phase::Commit, .. }), Some(view)) => {
+            (Err(Failed::Silent { phase: Phase::Commit }), Some(view)) => {
                 prop_assert_eq!(view.bytes(), &bytes[..]);
             }
             (r, v) => prop_assert!(false, "inconsistent: {:?}, plan stored: {}", r, v.is_some()),
@@ -557,7 +778,7 @@ proptest! {
         for (id, kind, x, data) in reqs {
             let msg = match kind {
                 0 => HostMsg::BeginUpload(UploadHeader { plan_id: x, plan_len: x % 4096, plan_crc: x }),
-                1..=4 => HostMsg::Chunk(Chunk { index: (x % 4) as u16, data: heapless::Vec::from_slice(&data).unwrap() }),
+                1..=4 => HostMsg::Chunk(Chunk { offset: (x % 4) * 100, data: heapless::Vec::from_slice(&data).unwrap() }),
                 5 => HostMsg::Commit { plan_id: x },
                 6 => HostMsg::Arm,
                 7 => HostMsg::Start,

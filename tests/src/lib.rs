@@ -13,6 +13,8 @@
 //! | [`elf_size`] | an image's use of the STM32F405's flash, RAM and CCM, from its ELF headers |
 //! | [`servo_bus`] | decoding a captured servo bus, and walking it the way the RS30x manual lays packets out |
 //! | [`servo_sim`] | a simulated RS30x servo bus (lagging servos, injected faults), also behind QEMU's USART2 |
+//! | [`e2e`] | the upload tests' rig (example plan, its simulation, firmware in QEMU with the bus captured) and the tick-for-tick comparison |
+//! | [`fault_proxy`] | a noisy cable: a pty proxy between `regrasp push` and the emulator that damages bytes both ways |
 //! | [`monitor_rig`] | the execution monitor's QEMU rig: firmware, simulated bus, the monitored plan, the `regrasp` binary |
 //!
 //! The QEMU tests: `cargo test -p regrasp-tests` runs them all (`qemu_vectors`, the core's test
@@ -22,8 +24,10 @@
 
 pub mod binary;
 pub mod compare;
+pub mod e2e;
 pub mod elf_size;
 pub mod emulator;
+pub mod fault_proxy;
 pub mod firmware;
 pub mod monitor_rig;
 pub mod qemu;

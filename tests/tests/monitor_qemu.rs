@@ -52,6 +52,7 @@ fn session(emu: &Emulator) -> Session<SerialTransport> {
             // where the emulator may take a while to answer.
             timeout: Duration::from_millis(500),
             attempts: 8,
+            ..SessionConfig::default()
         },
     )
 }
@@ -59,8 +60,16 @@ fn session(emu: &Emulator) -> Session<SerialTransport> {
 /// Runs the plan: upload, arm (the servos' present pose is read from the simulation), start.
 fn run(emu: &Emulator, plan: &Plan) -> Session<SerialTransport> {
     let mut s = session(emu);
-    push(&mut s, plan, PushOptions { start: true }, &mut |_, _| {})
-        .unwrap_or_else(|e| panic!("push: {e}\n{}", emu.log()));
+    push(
+        &mut s,
+        plan,
+        PushOptions {
+            start: true,
+            ..PushOptions::default()
+        },
+        &mut |_, _| {},
+    )
+    .unwrap_or_else(|e| panic!("push: {e}\n{}", emu.log()));
     s
 }
 

@@ -114,6 +114,7 @@ fn open(args: &Args) -> Result<Session<SerialTransport>, CliError> {
         SessionConfig {
             timeout: Duration::from_millis(args.timeout_ms.max(1)),
             attempts: args.attempts,
+            ..SessionConfig::default()
         },
     );
     session.hello().map_err(CliError::failed)?;

@@ -76,9 +76,10 @@ impl SplitMix64 {
     }
 }
 
-/// Damages the bytes of one direction.
+/// Damages the bytes of one direction of a link: the fault model of [`FaultyTransport`], also
+/// used on its own (e.g. by a proxy between two serial ports).
 #[derive(Clone, Debug)]
-struct Damager {
+pub struct Damager {
     rates: FaultRates,
     rng: SplitMix64,
     counts: FaultCounts,
@@ -87,7 +88,28 @@ struct Damager {
 }
 
 impl Damager {
-    fn apply(&mut self, bytes: &[u8], out: &mut VecDeque<u8>) {
+    /// Damages bytes at `rates`; `seed` fixes which bytes are hit.
+    pub fn new(rates: FaultRates, seed: u64) -> Self {
+        Self {
+            rates,
+            rng: SplitMix64(seed),
+            counts: FaultCounts::default(),
+            clean_prefix: 0,
+        }
+    }
+
+    /// What was done so far.
+    pub fn counts(&self) -> FaultCounts {
+        self.counts
+    }
+
+    /// Changes the rates from now on.
+    pub fn set_rates(&mut self, rates: FaultRates) {
+        self.rates = rates;
+    }
+
+    /// Appends `bytes` to `out`, damaged.
+    pub fn apply(&mut self, bytes: &[u8], out: &mut VecDeque<u8>) {
         for &b in bytes {
             self.counts.bytes += 1;
             if self.counts.bytes <= self.clean_prefix {
@@ -117,6 +139,12 @@ impl Damager {
     }
 }
 
+/// The seed of the controller-to-host direction for a link seeded `seed` (the host-to-controller
+/// direction takes `seed` itself), so the two directions are hit independently.
+pub fn downstream_seed(seed: u64) -> u64 {
+    seed ^ 0xD1B5_4A32_D192_ED03
+}
+
 /// A transport whose bytes are damaged both ways (see the module documentation).
 pub struct FaultyTransport<T> {
     inner: T,
@@ -131,18 +159,8 @@ impl<T: Transport> FaultyTransport<T> {
     pub fn new(inner: T, rates: FaultRates, seed: u64) -> Self {
         Self {
             inner,
-            up: Damager {
-                rates,
-                rng: SplitMix64(seed),
-                counts: FaultCounts::default(),
-                clean_prefix: 0,
-            },
-            down: Damager {
-                rates,
-                rng: SplitMix64(seed ^ 0xD1B5_4A32_D192_ED03),
-                counts: FaultCounts::default(),
-                clean_prefix: 0,
-            },
+            up: Damager::new(rates, seed),
+            down: Damager::new(rates, downstream_seed(seed)),
             incoming: VecDeque::new(),
         }
     }
@@ -157,18 +175,18 @@ impl<T: Transport> FaultyTransport<T> {
 
     /// Changes the rates from now on (e.g. to a clean link for checking the outcome).
     pub fn set_rates(&mut self, rates: FaultRates) {
-        self.up.rates = rates;
-        self.down.rates = rates;
+        self.up.set_rates(rates);
+        self.down.set_rates(rates);
     }
 
     /// What was done to the bytes sent (host to controller).
     pub fn sent_faults(&self) -> FaultCounts {
-        self.up.counts
+        self.up.counts()
     }
 
     /// What was done to the bytes received (controller to host).
     pub fn received_faults(&self) -> FaultCounts {
-        self.down.counts
+        self.down.counts()
     }
 
     /// The wrapped transport.

@@ -36,6 +36,16 @@ impl<const N: usize> InMemoryController<N> {
     }
 }
 
+impl<const N: usize> InMemoryController<N> {
+    /// Queues `reply`, framed and preceded by a separator, as the firmware sends it.
+    fn reply(&mut self, reply: &CtrlMsg) {
+        let mut frame = [0u8; 256];
+        if let Ok(n) = encode_frame(reply, &mut frame[1..]) {
+            self.out.extend(&frame[..n + 1]);
+        }
+    }
+}
+
 impl<const N: usize> Default for InMemoryController<N> {
     fn default() -> Self {
         Self::new()
@@ -48,7 +58,11 @@ impl<const N: usize> Transport for InMemoryController<N> {
         while !rest.is_empty() {
             match self.frames.feed::<Request>(rest) {
                 FeedResult::Consumed => break,
-                FeedResult::Rejected { remaining, .. } => rest = remaining,
+                FeedResult::Rejected { remaining, .. } => {
+                    // As the firmware does: a nak, so the host resends at once.
+                    self.reply(&CtrlMsg::nak(&self.frames.counters()));
+                    rest = remaining;
+                }
                 FeedResult::Success { msg, remaining } => {
                     rest = remaining;
                     let pose = self.ctrl.first_pose().unwrap_or([0; 20]);
@@ -70,9 +84,7 @@ impl<const N: usize> Transport for InMemoryController<N> {
                             ..*h
                         };
                     }
-                    let mut frame = [0u8; 256];
-                    let n = encode_frame(&reply, &mut frame).unwrap();
-                    self.out.extend(&frame[..n]);
+                    self.reply(&reply);
                     self.tick += 1;
                     let _ = self.ctrl.step(self.tick);
                 }

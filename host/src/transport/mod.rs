@@ -6,6 +6,7 @@
 //! | [`serial`] | a serial port (a USB-UART adapter, or QEMU's pty) through the `serialport` crate |
 //! | [`fault`] | a transport wrapper that drops, duplicates and bit-flips bytes at stated rates, for testing the link's robustness |
 //! | [`session`] | stop-and-wait requests with retries, the handshake, the upload (the protocol's [`regrasp_protocol::upload::Uploader`]) and commands |
+//! | [`link_test`] | `push --link-test`: probes of each frame size, the byte error rate fitted, the chunk length to start the upload with |
 //! | [`push`] | a plan pushed: upload, commit verified against the plan sent, arm and start |
 //! | [`watch`] | a started run watched: the monitor's reports and the status until the run ends |
 //! | [`memory`] | in-memory transports for tests: the protocol's controller behind a byte queue, a silent controller |
@@ -14,6 +15,7 @@
 //! shared with the firmware; this module only adds the I/O.
 
 pub mod fault;
+pub mod link_test;
 pub mod memory;
 pub mod push;
 pub mod serial;

@@ -28,6 +28,9 @@ use crate::plan::Plan;
 pub struct PushOptions {
     /// Arm and start the plan.
     pub start: bool,
+    /// The chunk length to start the upload with (`None`: the most a frame holds), e.g.
+    /// what a link test found usable.
+    pub chunk_len: Option<u16>,
 }
 
 /// What a push did.
@@ -65,7 +68,7 @@ pub fn push<T: Transport>(
     progress: &mut dyn FnMut(u32, u32),
 ) -> Result<PushReport, PushError> {
     let began = Instant::now();
-    let summary = session.upload(plan.bytes(), progress)?;
+    let summary = session.upload(plan.bytes(), options.chunk_len, progress)?;
     let upload_time = began.elapsed();
     verify(plan, &summary)?;
     let status = session.status()?;
@@ -124,7 +127,7 @@ mod tests {
     fn quick() -> SessionConfig {
         SessionConfig {
             timeout: Duration::from_millis(5),
-            attempts: 8,
+            ..SessionConfig::default()
         }
     }
 
@@ -138,7 +141,10 @@ mod tests {
         let report = push(
             &mut session,
             &plan,
-            PushOptions { start: true },
+            PushOptions {
+                start: true,
+                ..PushOptions::default()
+            },
             &mut |sent, total| acknowledged.push((sent, total)),
         )
         .unwrap();

@@ -1,13 +1,29 @@
-//! Requests and answers over a [`Transport`]: stop-and-wait with retries, as the protocol
-//! prescribes (see `regrasp_protocol::messages`).
+//! Requests and answers over a [`Transport`]: stop-and-wait with resends, as the protocol
+//! prescribes (see `regrasp_protocol::messages` and `regrasp_protocol::upload`).
 //!
 //! Every request is framed (`COBS(postcard ++ CRC-32) ++ 00`) and preceded by a `00`, so a
 //! controller holding a half-received frame from a cut link drops it instead of gluing it to
-//! this one. The answer is the first frame that decodes and carries the request's id (or, for
-//! a hello, the controller's hello); anything else (a late answer to an earlier attempt, a
-//! corrupted frame) is skipped. No answer within the timeout: the *same* request (same id) is
-//! sent again, up to the configured attempts; the controller answers a repeated id from memory
-//! without carrying it out twice.
+//! this one (the controller does the same for its answers). The answer is the first frame that
+//! decodes and carries the request's id (or, for a hello, the controller's hello); anything
+//! else (a late answer to an earlier attempt) is skipped.
+//!
+//! **Resending.** The *same* request (same id) goes again, and the controller answers a
+//! repeated id from memory without carrying it out twice, when:
+//! - the controller says it threw a frame of ours away ([`CtrlMsg::Nak`]), or a frame from it
+//!   fails its checks (it may have been the answer): at once, without waiting out a timeout;
+//! - nothing came back within the retransmission timeout, which starts at
+//!   [`SessionConfig::timeout`] and, once answers have been timed, follows the measured round
+//!   trip ([`RoundTrip`]: 2 x the smoothed round trip + 4 x its deviation, TCP's estimator
+//!   with Karn's rule: only answers to requests sent once are timed), never above the
+//!   configured timeout nor below [`MIN_RESEND_AFTER`].
+//!
+//! **Giving up** has two causes, told apart in the error:
+//! - the controller sends nothing at all (not a byte) for `attempts x timeout`:
+//!   [`SessionError::NoResponse`], which asks whether it is powered and on this port;
+//! - frames keep being damaged and the exchange (a whole upload, or one request) takes longer
+//!   than [`SessionConfig::budget`]: [`SessionError::LinkDamaged`], which says how many frames
+//!   failed their checks each way and points at the cable. Silence after damage was seen is
+//!   reported so too, with its counts.
 //!
 //! What the controller sends on its own ([`CtrlMsg::Status`], [`CtrlMsg::Monitor`]) while the
 //! session waits for an answer is not thrown away: it is kept, in order, for
@@ -28,13 +44,23 @@ use std::time::{Duration, Instant};
 /// (and counted in [`LinkStats::unsolicited_dropped`]). A monitored run sends a few dozen.
 pub const UNSOLICITED_CAPACITY: usize = 4096;
 
-/// How long to wait and how often to try.
+/// The shortest wait before a resend, however fast the round trip: a controller busy with a
+/// tick or a bus read answers a little late now and then, and a resend it then answers from
+/// memory costs line time for nothing.
+pub const MIN_RESEND_AFTER: Duration = Duration::from_millis(20);
+
+/// How long to wait, how often to try, how long an exchange may take.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SessionConfig {
-    /// Wait for an answer this long before sending the request again.
+    /// The longest wait for an answer before sending the request again (the wait follows
+    /// the measured round trip below this; see the module documentation).
     pub timeout: Duration,
-    /// Attempts per request (at least 1).
+    /// The controller is given up on as silent when not a byte comes from it for this many
+    /// timeouts (at least 1).
     pub attempts: u8,
+    /// The longest one exchange may take while the link is alive but damaging frames: a
+    /// whole upload (handshake to commit), or one other request.
+    pub budget: Duration,
 }
 
 impl Default for SessionConfig {
@@ -42,6 +68,59 @@ impl Default for SessionConfig {
         Self {
             timeout: Duration::from_millis(500),
             attempts: 8,
+            budget: Duration::from_secs(120),
+        }
+    }
+}
+
+impl SessionConfig {
+    /// How long a controller may stay silent before it is given up on.
+    pub fn silence_limit(&self) -> Duration {
+        self.timeout.saturating_mul(u32::from(self.attempts.max(1)))
+    }
+}
+
+/// The round trip's estimate, for the retransmission timeout (RFC 6298's smoothing: gains
+/// 1/8 for the mean and 1/4 for the deviation).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RoundTrip {
+    /// Smoothed round trip, seconds (`None` before the first sample).
+    smoothed: Option<f64>,
+    /// Smoothed mean deviation, seconds.
+    deviation: f64,
+    /// Samples taken.
+    samples: u64,
+}
+
+impl RoundTrip {
+    /// Takes the round trip of a request sent once and answered.
+    pub fn sample(&mut self, rtt: Duration) {
+        let r = rtt.as_secs_f64();
+        match self.smoothed {
+            None => {
+                self.smoothed = Some(r);
+                self.deviation = r / 2.0;
+            }
+            Some(s) => {
+                self.deviation = 0.75 * self.deviation + 0.25 * (s - r).abs();
+                self.smoothed = Some(0.875 * s + 0.125 * r);
+            }
+        }
+        self.samples += 1;
+    }
+
+    /// The smoothed round trip (`None` before the first sample).
+    pub fn smoothed(&self) -> Option<Duration> {
+        self.smoothed.map(Duration::from_secs_f64)
+    }
+
+    /// How long to wait for an answer before resending: `max` until the first sample, then
+    /// 2 x smoothed + 4 x deviation within [`MIN_RESEND_AFTER`]..=`max`.
+    pub fn resend_after(&self, max: Duration) -> Duration {
+        match self.smoothed {
+            None => max,
+            Some(s) => Duration::from_secs_f64(2.0 * s + 4.0 * self.deviation)
+                .clamp(MIN_RESEND_AFTER.min(max), max),
         }
     }
 }
@@ -49,10 +128,14 @@ impl Default for SessionConfig {
 /// What went over the link.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LinkStats {
-    /// Requests sent, retries included.
+    /// Requests sent, resends included.
     pub frames_sent: u64,
-    /// Retries (requests sent again after a timeout).
+    /// Resends (requests sent again: after a timeout or a sign of damage).
     pub retries: u64,
+    /// Of the resends, those after a timeout.
+    pub timeouts: u64,
+    /// Naks: the controller said a frame of ours failed its checks.
+    pub naks: u64,
     /// Bytes sent.
     pub bytes_sent: u64,
     /// Bytes received.
@@ -62,8 +145,38 @@ pub struct LinkStats {
     pub skipped: u64,
     /// Unsolicited messages dropped because nobody read them (see [`UNSOLICITED_CAPACITY`]).
     pub unsolicited_dropped: u64,
-    /// The host's frame counters (accepted, and rejected by reason).
+    /// The host's counts of the controller's frames (accepted, and rejected by reason).
     pub frames: LinkCounters,
+    /// The controller's counts of our frames, from its latest nak: rejected, accepted.
+    pub controller_counts: Option<(u32, u32)>,
+}
+
+impl LinkStats {
+    /// Whether any frame was seen damaged, either way.
+    pub fn damage_seen(&self) -> bool {
+        self.frames.rejected() > 0 || self.naks > 0
+    }
+
+    /// The damage in words: "31 of 48 frames from the controller failed their checks (CRC,
+    /// framing), and the controller threw away 12 of 60 of ours".
+    pub fn damage_summary(&self) -> String {
+        let f = &self.frames;
+        let down = f.rejected();
+        let mut text = format!(
+            "{down} of {} frames from the controller failed their checks (CRC {}, framing {})",
+            u64::from(down) + u64::from(f.frames_ok),
+            f.bad_crc,
+            down - f.bad_crc.min(down)
+        );
+        match self.controller_counts {
+            Some((rejected, accepted)) => text.push_str(&format!(
+                ", and the controller threw away {rejected} of {} of ours",
+                u64::from(rejected) + u64::from(accepted)
+            )),
+            None => text.push_str(", and the controller reported none of ours damaged"),
+        }
+        text
+    }
 }
 
 /// Why a request did not get its answer.
@@ -72,15 +185,25 @@ pub enum SessionError {
     /// The transport failed.
     #[error("serial I/O: {0}")]
     Io(#[from] io::Error),
-    /// Nothing valid came back after every attempt.
-    #[error("no answer from the controller to {what} after {attempts} attempts ({timeout_ms} ms each): is it powered, running the regrasp-mcu firmware, and on this port at this baud rate?")]
+    /// Not a byte came back for the whole silence limit, and no damage was ever seen.
+    #[error("no answer from the controller to {what}: nothing at all came back for {silent_ms} ms ({attempts} attempts): is it powered, running the regrasp-mcu firmware, and on this port at this baud rate?")]
     NoResponse {
         /// The request.
-        what: &'static str,
+        what: String,
         /// Attempts made.
-        attempts: u8,
-        /// The wait per attempt.
-        timeout_ms: u128,
+        attempts: u64,
+        /// How long the controller was silent.
+        silent_ms: u128,
+    },
+    /// Frames were damaged and the exchange did not get through: the cable.
+    #[error("{what} did not get through ({how}): the link is damaging frames: {damage}. Check the cable, its ground and its distance from the servo power (or lower the baud rate); a plan only half uploaded is never committed")]
+    LinkDamaged {
+        /// The request or the upload.
+        what: String,
+        /// "in 120 s, 2,345 resends" or "then the controller went silent for 4000 ms".
+        how: String,
+        /// [`LinkStats::damage_summary`].
+        damage: String,
     },
     /// The controller speaks another protocol version or schema.
     #[error("{0}; flash the controller with firmware built from the same sources as this regrasp")]
@@ -141,11 +264,125 @@ pub struct Session<T> {
     next_id: u16,
     stats: LinkStats,
     unsolicited: VecDeque<CtrlMsg>,
+    round_trip: RoundTrip,
+    /// When the last byte came from the controller.
+    last_heard: Option<Instant>,
 }
 
 /// Whether the controller sends `msg` on its own (not as an answer).
 pub fn is_unsolicited(msg: &CtrlMsg) -> bool {
     matches!(msg, CtrlMsg::Status(_) | CtrlMsg::Monitor(_))
+}
+
+/// How one probe (a request sent once, see `link_test`) ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Probe {
+    /// Answered intact after this round trip.
+    Answered(Duration),
+    /// The controller said our frame arrived damaged.
+    Nak,
+    /// A frame came back damaged (the answer, most likely).
+    Damaged,
+    /// Nothing came back in time.
+    Silent,
+}
+
+/// What came from the controller.
+enum Incoming {
+    /// A message.
+    Msg(CtrlMsg),
+    /// A frame that failed its checks.
+    Damaged,
+}
+
+/// One request-answer exchange as [`Session::exchange`] runs it: what to send, what an
+/// answer does, what a loss does.
+trait Exchange {
+    type Output;
+    /// The request to send now (`None`: the exchange has nothing left to send).
+    fn request(&mut self) -> Option<Request>;
+    /// Whether the request now in flight has been sent before.
+    fn resent(&self) -> bool;
+    /// Takes a message.
+    fn on_message(&mut self, msg: CtrlMsg) -> Result<Step<Self::Output>, SessionError>;
+    /// The request in flight was lost (`damaged`: a sign of damage, else a timeout).
+    fn on_loss(&mut self, damaged: bool);
+}
+
+/// What a message did to an exchange.
+enum Step<O> {
+    /// The exchange is over.
+    Done(O),
+    /// The request was answered; the exchange goes on with the next.
+    Next,
+    /// Not an answer: kept (if unsolicited) or skipped.
+    NotAnswer(CtrlMsg),
+}
+
+/// A single request, resent as it is until answered.
+struct Call {
+    request: Request,
+    sent: u64,
+}
+
+impl Exchange for Call {
+    type Output = CtrlMsg;
+    fn request(&mut self) -> Option<Request> {
+        self.sent += 1;
+        Some(self.request.clone())
+    }
+    fn resent(&self) -> bool {
+        self.sent > 1
+    }
+    fn on_message(&mut self, msg: CtrlMsg) -> Result<Step<CtrlMsg>, SessionError> {
+        let answers = match &msg {
+            CtrlMsg::Hello(_) => matches!(self.request.msg, HostMsg::Hello(_)),
+            CtrlMsg::Ack { id, .. } | CtrlMsg::Refused { id, .. } => *id == self.request.id,
+            CtrlMsg::Status(_) | CtrlMsg::Monitor(_) | CtrlMsg::Nak { .. } => false,
+        };
+        Ok(if answers {
+            Step::Done(msg)
+        } else {
+            Step::NotAnswer(msg)
+        })
+    }
+    fn on_loss(&mut self, _damaged: bool) {}
+}
+
+/// An upload, its requests from the protocol's [`Uploader`].
+struct Upload<'u, 'p, 'f> {
+    up: &'u mut Uploader<'p>,
+    progress: &'f mut dyn FnMut(u32, u32),
+}
+
+impl Exchange for Upload<'_, '_, '_> {
+    type Output = PlanSummary;
+    fn request(&mut self) -> Option<Request> {
+        self.up.request().cloned()
+    }
+    fn resent(&self) -> bool {
+        self.up.resent()
+    }
+    fn on_message(&mut self, msg: CtrlMsg) -> Result<Step<PlanSummary>, SessionError> {
+        match self.up.on_reply(&msg).map_err(SessionError::Upload)? {
+            Progress::Ignored => Ok(Step::NotAnswer(msg)),
+            Progress::Advanced { sent, total } => {
+                (self.progress)(sent, total);
+                Ok(Step::Next)
+            }
+            Progress::Done(summary) => {
+                (self.progress)(summary.plan_len, summary.plan_len);
+                Ok(Step::Done(summary))
+            }
+        }
+    }
+    fn on_loss(&mut self, damaged: bool) {
+        if damaged {
+            self.up.on_damaged();
+        } else {
+            self.up.on_timeout();
+        }
+    }
 }
 
 impl<T: Transport> Session<T> {
@@ -166,6 +403,8 @@ impl<T: Transport> Session<T> {
             next_id: (seed >> 8) as u16,
             stats: LinkStats::default(),
             unsolicited: VecDeque::new(),
+            round_trip: RoundTrip::default(),
+            last_heard: None,
         }
     }
 
@@ -192,13 +431,22 @@ impl<T: Transport> Session<T> {
             return Ok(Some(msg));
         }
         let deadline = Instant::now() + timeout;
-        while let Some(msg) = self.receive(deadline)? {
-            if is_unsolicited(&msg) {
-                return Ok(Some(msg));
+        while let Some(incoming) = self.receive(deadline)? {
+            match incoming {
+                Incoming::Msg(msg) if is_unsolicited(&msg) => return Ok(Some(msg)),
+                Incoming::Msg(msg) => self.note_skipped(&msg),
+                Incoming::Damaged => {}
             }
-            self.stats.skipped += 1;
         }
         Ok(None)
+    }
+
+    /// Counts a message that is not what anyone waits for (a nak's counts are kept).
+    fn note_skipped(&mut self, msg: &CtrlMsg) {
+        if let CtrlMsg::Nak { rejected, accepted } = msg {
+            self.stats.controller_counts = Some((*rejected, *accepted));
+        }
+        self.stats.skipped += 1;
     }
 
     /// The transport.
@@ -219,9 +467,21 @@ impl<T: Transport> Session<T> {
         }
     }
 
+    /// The measured round trip.
+    pub fn round_trip(&self) -> RoundTrip {
+        self.round_trip
+    }
+
     /// The configuration.
     pub fn config(&self) -> SessionConfig {
         self.config
+    }
+
+    /// The id for the next request (consecutive requests differ).
+    pub fn take_id(&mut self) -> u16 {
+        let id = self.next_id;
+        self.next_id = self.next_id.wrapping_add(1);
+        id
     }
 
     fn send(&mut self, request: &Request) -> Result<(), SessionError> {
@@ -234,23 +494,27 @@ impl<T: Transport> Session<T> {
         Ok(())
     }
 
-    /// The next message from the controller, or `None` at `deadline`.
-    fn receive(&mut self, deadline: Instant) -> Result<Option<CtrlMsg>, SessionError> {
+    /// The next message or damaged frame from the controller, or `None` at `deadline`.
+    fn receive(&mut self, deadline: Instant) -> Result<Option<Incoming>, SessionError> {
         loop {
             while !self.pending.is_empty() {
-                let (consumed, msg) = match self.frames.feed::<CtrlMsg>(&self.pending) {
+                let (consumed, incoming) = match self.frames.feed::<CtrlMsg>(&self.pending) {
                     FeedResult::Consumed => (self.pending.len(), None),
                     FeedResult::Rejected { remaining, .. } => {
                         self.stats.skipped += 1;
-                        (self.pending.len() - remaining.len(), None)
+                        (
+                            self.pending.len() - remaining.len(),
+                            Some(Incoming::Damaged),
+                        )
                     }
-                    FeedResult::Success { msg, remaining } => {
-                        (self.pending.len() - remaining.len(), Some(msg))
-                    }
+                    FeedResult::Success { msg, remaining } => (
+                        self.pending.len() - remaining.len(),
+                        Some(Incoming::Msg(msg)),
+                    ),
                 };
                 self.pending.drain(..consumed);
-                if msg.is_some() {
-                    return Ok(msg);
+                if incoming.is_some() {
+                    return Ok(incoming);
                 }
             }
             let now = Instant::now();
@@ -259,43 +523,153 @@ impl<T: Transport> Session<T> {
             }
             let mut buf = [0u8; 512];
             let n = self.transport.receive(&mut buf, deadline - now)?;
+            if n > 0 {
+                self.last_heard = Some(Instant::now());
+            }
             self.stats.bytes_received += n as u64;
             self.pending.extend_from_slice(&buf[..n]);
+        }
+    }
+
+    /// Runs `exchange` to its end (see the module documentation on resending and giving
+    /// up); `what` names it in errors.
+    fn exchange<E: Exchange>(
+        &mut self,
+        exchange: &mut E,
+        what: &dyn Fn() -> String,
+    ) -> Result<E::Output, SessionError> {
+        let began = Instant::now();
+        let mut attempts = 0u64;
+        loop {
+            let Some(request) = exchange.request() else {
+                return Err(SessionError::Unexpected {
+                    what: "exchange",
+                    reply: "nothing left to send before the answer".into(),
+                });
+            };
+            let resent = exchange.resent();
+            if resent {
+                self.stats.retries += 1;
+            }
+            attempts += 1;
+            self.send(&request)?;
+            let sent_at = Instant::now();
+            let deadline = sent_at + self.round_trip.resend_after(self.config.timeout);
+            loop {
+                match self.receive(deadline)? {
+                    Some(Incoming::Msg(CtrlMsg::Nak { rejected, accepted })) => {
+                        self.stats.naks += 1;
+                        self.stats.controller_counts = Some((rejected, accepted));
+                        exchange.on_loss(true);
+                        break;
+                    }
+                    Some(Incoming::Damaged) => {
+                        exchange.on_loss(true);
+                        break;
+                    }
+                    Some(Incoming::Msg(msg)) => match exchange.on_message(msg)? {
+                        Step::Done(out) => {
+                            if !resent {
+                                self.round_trip.sample(sent_at.elapsed());
+                            }
+                            return Ok(out);
+                        }
+                        Step::Next => {
+                            if !resent {
+                                self.round_trip.sample(sent_at.elapsed());
+                            }
+                            break;
+                        }
+                        Step::NotAnswer(msg) => self.keep(msg),
+                    },
+                    None => {
+                        self.stats.timeouts += 1;
+                        exchange.on_loss(false);
+                        let quiet_since = self.last_heard.map_or(began, |t| t.max(began));
+                        let silent = quiet_since.elapsed();
+                        if silent >= self.config.silence_limit() {
+                            return Err(self.silence_error(what(), attempts, silent));
+                        }
+                        break;
+                    }
+                }
+            }
+            if began.elapsed() > self.config.budget {
+                let stats = self.stats();
+                return Err(SessionError::LinkDamaged {
+                    what: what(),
+                    how: format!(
+                        "not done in the {} s budget, after {} resends",
+                        self.config.budget.as_secs_f64(),
+                        stats.retries
+                    ),
+                    damage: stats.damage_summary(),
+                });
+            }
+        }
+    }
+
+    /// The error for a controller silent for `silent`: the cable's if damage was seen.
+    fn silence_error(&self, what: String, attempts: u64, silent: Duration) -> SessionError {
+        let stats = self.stats();
+        if stats.damage_seen() {
+            SessionError::LinkDamaged {
+                what,
+                how: format!(
+                    "then nothing at all came back for {} ms",
+                    silent.as_millis()
+                ),
+                damage: stats.damage_summary(),
+            }
+        } else {
+            SessionError::NoResponse {
+                what,
+                attempts,
+                silent_ms: silent.as_millis(),
+            }
+        }
+    }
+
+    /// Sends `request` once and waits (the resend timeout) for a message `answers` accepts;
+    /// says how that went. Other messages are kept or skipped as while waiting for an answer.
+    pub fn probe(
+        &mut self,
+        request: &Request,
+        answers: &dyn Fn(&CtrlMsg) -> bool,
+    ) -> Result<Probe, SessionError> {
+        self.send(request)?;
+        let sent_at = Instant::now();
+        let deadline = sent_at + self.round_trip.resend_after(self.config.timeout);
+        loop {
+            match self.receive(deadline)? {
+                None => return Ok(Probe::Silent),
+                Some(Incoming::Damaged) => return Ok(Probe::Damaged),
+                Some(Incoming::Msg(CtrlMsg::Nak { rejected, accepted })) => {
+                    self.stats.naks += 1;
+                    self.stats.controller_counts = Some((rejected, accepted));
+                    return Ok(Probe::Nak);
+                }
+                Some(Incoming::Msg(msg)) if answers(&msg) => {
+                    let rtt = sent_at.elapsed();
+                    self.round_trip.sample(rtt);
+                    return Ok(Probe::Answered(rtt));
+                }
+                Some(Incoming::Msg(msg)) => self.keep(msg),
+            }
         }
     }
 
     /// Sends `msg` until its answer comes (see the module documentation); returns the answer.
     pub fn call(&mut self, msg: HostMsg) -> Result<CtrlMsg, SessionError> {
         let what = request_name(&msg);
-        let request = Request {
-            id: self.next_id,
-            msg,
+        let mut call = Call {
+            request: Request {
+                id: self.take_id(),
+                msg,
+            },
+            sent: 0,
         };
-        self.next_id = self.next_id.wrapping_add(1);
-        let is_hello = matches!(request.msg, HostMsg::Hello(_));
-        for attempt in 0..self.config.attempts {
-            if attempt > 0 {
-                self.stats.retries += 1;
-            }
-            self.send(&request)?;
-            let deadline = Instant::now() + self.config.timeout;
-            while let Some(reply) = self.receive(deadline)? {
-                let answers = match &reply {
-                    CtrlMsg::Hello(_) => is_hello,
-                    CtrlMsg::Ack { id, .. } | CtrlMsg::Refused { id, .. } => *id == request.id,
-                    CtrlMsg::Status(_) | CtrlMsg::Monitor(_) => false,
-                };
-                if answers {
-                    return Ok(reply);
-                }
-                self.keep(reply);
-            }
-        }
-        Err(SessionError::NoResponse {
-            what,
-            attempts: self.config.attempts,
-            timeout_ms: self.config.timeout.as_millis(),
-        })
+        self.exchange(&mut call, &|| what.to_string())
     }
 
     /// Opens the session: checks the controller's protocol version and schema.
@@ -340,53 +714,48 @@ impl<T: Transport> Session<T> {
     }
 
     /// Uploads and commits `plan` (handshake included), reporting acknowledged plan bytes to
-    /// `progress(sent, total)`. The controller checks the whole plan's CRC before it commits.
+    /// `progress(sent, total)`, its chunks starting at `chunk_len` bytes (`None`: the most a
+    /// frame holds) and sized to the link from there. The controller checks the whole plan's
+    /// CRC before it commits.
     pub fn upload(
         &mut self,
         plan: &[u8],
+        chunk_len: Option<u16>,
         progress: &mut dyn FnMut(u32, u32),
     ) -> Result<PlanSummary, SessionError> {
-        let mut up = Uploader::new(plan, self.next_id)
-            .map_err(SessionError::Upload)?
-            .with_max_attempts(self.config.attempts);
-        let result = self.drive(&mut up, progress);
-        self.next_id = up.next_id();
-        result
-    }
-
-    fn drive(
-        &mut self,
-        up: &mut Uploader<'_>,
-        progress: &mut dyn FnMut(u32, u32),
-    ) -> Result<PlanSummary, SessionError> {
-        loop {
-            let Some(request) = up.request().cloned() else {
-                return Err(SessionError::Unexpected {
-                    what: "upload",
-                    reply: "upload ended without a commit".into(),
-                });
-            };
-            self.send(&request)?;
-            let deadline = Instant::now() + self.config.timeout;
-            let mut answered = false;
-            while let Some(reply) = self.receive(deadline)? {
-                match up.on_reply(&reply).map_err(SessionError::Upload)? {
-                    Progress::Ignored => self.keep(reply),
-                    Progress::Advanced { sent, total } => {
-                        progress(sent, total);
-                        answered = true;
-                        break;
-                    }
-                    Progress::Done(summary) => {
-                        progress(summary.plan_len, summary.plan_len);
-                        return Ok(summary);
-                    }
-                }
-            }
-            if !answered {
-                up.on_timeout().map_err(SessionError::Upload)?;
-                self.stats.retries += 1;
-            }
+        let mut up = Uploader::new(plan, self.next_id).map_err(SessionError::Upload)?;
+        if let Some(len) = chunk_len {
+            up = up.with_chunk_len(len);
         }
+        let result = {
+            let mut upload = Upload {
+                up: &mut up,
+                progress,
+            };
+            self.exchange(&mut upload, &|| "the upload".to_string())
+        };
+        self.next_id = up.next_id();
+        result.map_err(|e| match e {
+            SessionError::NoResponse {
+                attempts,
+                silent_ms,
+                ..
+            } => SessionError::NoResponse {
+                what: format!("{} of the upload", up.phase()),
+                attempts,
+                silent_ms,
+            },
+            SessionError::LinkDamaged { how, damage, .. } => SessionError::LinkDamaged {
+                what: format!(
+                    "the upload ({} of {} plan bytes acknowledged, at {})",
+                    up.acknowledged(),
+                    up.upload_header().plan_len,
+                    up.phase()
+                ),
+                how,
+                damage,
+            },
+            other => other,
+        })
     }
 }

@@ -248,6 +248,7 @@ mod tests {
         SessionConfig {
             timeout: Duration::from_millis(5),
             attempts: 8,
+            ..SessionConfig::default()
         }
     }
 
@@ -259,7 +260,7 @@ mod tests {
             plan_tick: 0,
             faults: regrasp_protocol::messages::Faults(faults),
             link: Default::default(),
-            next_chunk: None,
+            received: None,
         }
     }
 

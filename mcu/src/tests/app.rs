@@ -147,7 +147,7 @@ fn a_servo_that_does_not_answer_the_arm_read_refuses_the_arm_on_the_real_board()
 }
 
 #[test]
-fn a_corrupted_frame_is_counted_and_never_acted_upon() {
+fn a_corrupted_frame_is_counted_never_acted_upon_and_answered_by_a_nak() {
     let mut rig = Rig::new(&[(1, 100), (2, -50)], false);
     rig.upload(&ramp_plan());
     let mut frame = Vec::new();
@@ -161,9 +161,17 @@ fn a_corrupted_frame_is_counted_and_never_acted_upon() {
     frame[2] ^= 0x10;
     rig.host.send_bytes(&frame);
     rig.run_ms(20);
-    assert!(
-        rig.host.take_messages().is_empty(),
-        "a damaged request was answered"
+    // Only a nak comes back, with the counts: one frame rejected, the upload's accepted.
+    let accepted = 3 + ramp_plan()
+        .len()
+        .div_ceil(regrasp_protocol::messages::CHUNK_LEN) as u32;
+    assert_eq!(
+        rig.host.take_messages(),
+        vec![CtrlMsg::Nak {
+            rejected: 1,
+            accepted
+        }],
+        "a damaged request was answered, or not nakked"
     );
     let s = status(&mut rig);
     assert_eq!(s.state, PlayerState::Idle, "a damaged arm armed");

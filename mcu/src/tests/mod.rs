@@ -151,7 +151,7 @@ impl Rig {
         ));
         for (index, piece) in plan.chunks(CHUNK_LEN).enumerate() {
             let chunk = Chunk {
-                index: index as u16,
+                offset: (index * CHUNK_LEN) as u32,
                 data: heapless_vec(piece),
             };
             assert!(matches!(

@@ -1,6 +1,6 @@
-//! `regrasp push PLAN --port PORT [--baud B] [--start] [--watch]`: uploads a plan to the servo
-//! controller over a serial port, verifies that the controller committed exactly this plan,
-//! and optionally arms, starts and watches it. The steps are [`crate::transport::push`] and
+//! `regrasp push [PLAN] --port PORT [--baud B] [--link-test] [--start] [--watch]`: uploads a
+//! plan to the servo controller over a serial port, verifies that the controller committed
+//! exactly this plan, and optionally measures the link first, arms, starts and watches it. The steps are [`crate::transport::push`] and
 //! [`crate::transport::watch`]; this command opens the port, renders what they report (text
 //! or JSON) and maps their errors to exit statuses.
 //!
@@ -10,6 +10,7 @@
 
 use crate::error::CliError;
 use crate::plan::Plan;
+use crate::transport::link_test::{link_test, PROBE_LENS};
 use crate::transport::push::{push, PushError, PushOptions};
 use crate::transport::serial::{OpenError, SerialTransport};
 use crate::transport::session::{Session, SessionConfig, SessionError};
@@ -40,6 +41,17 @@ resent on a timeout; the controller commits it only when its length and CRC-32 m
 every keyframe decodes, and a failed upload leaves no plan at all. A plan already on the \
 controller is replaced (refused while one is playing: stop it first).
 
+On a noisy cable: a damaged frame is resent at once (the controller says when one of ours \
+arrived damaged), the wait before a resend follows the measured round trip, and chunks \
+shrink (down to 8 bytes) while frames get damaged and grow back (up to 200) when they do \
+not. Push gives up when the controller sends nothing at all for --attempts x --timeout-ms \
+(\"no answer\": power, port, baud rate, firmware) or when the upload takes longer than \
+--budget on a link that keeps damaging frames (\"the link is damaging frames\", with the \
+counts each way: the cable). Pushing the same plan again resumes an upload that was cut \
+off. --link-test measures the link before the upload: probes of 8 to 200 bytes, each sent \
+once, how many came back intact, the fitted fraction of bytes damaged, and the chunk \
+length the upload then starts with; without PLAN only the test runs.
+
 With --start the controller reads the servos' present positions, turns torque on holding \
 them, approaches the plan's first keyframe at the velocity limits and plays the plan to \
 its end without the host: push exits once it runs, and unplugging the host does not stop \
@@ -66,7 +78,8 @@ firmware, reported in its hello) is checked after the hello, before any plan byt
 Exit status:
   0  plan committed (and started, with --start)
   1  the link or the controller failed: port busy or not permitted; no answer (controller
-     off, wrong port or baud rate, other firmware); protocol version or schema mismatch;
+     off, wrong port or baud rate, other firmware); the link damaging frames until
+     --budget ran out (cable); protocol version or schema mismatch;
      the controller refused a command (e.g. busy playing, servos not answering at arm)
   2  bad input: the plan file is unreadable or invalid, the port does not exist, or the
      plan does not fit the controller (too long for its store, too many joints)
@@ -81,8 +94,9 @@ With --watch, when the watch ended normally (run over, --watch-for, Ctrl-C):
 #[command(long_about = LONG_ABOUT, after_long_help = AFTER_LONG_HELP)]
 pub struct Args {
     /// Plan file: a binary plan file (e.g. from `regrasp simulate --example-plan OUT`)
-    /// or a JSON trajectory.
-    pub plan: PathBuf,
+    /// or a JSON trajectory. Not needed with --link-test alone.
+    #[arg(required_unless_present = "link_test")]
+    pub plan: Option<PathBuf>,
     /// Serial port of the controller's host link, e.g. /dev/ttyUSB0, /dev/ttyACM0, or the
     /// /dev/pts/N of QEMU's `-serial pty`.
     #[arg(long, value_name = "PORT")]
@@ -94,14 +108,23 @@ pub struct Args {
     /// After the upload, arm (torque on at the servos' present pose) and start playback.
     #[arg(long)]
     pub start: bool,
-    /// Wait this long (milliseconds, 1 to 60000) for each answer before sending the request
-    /// again.
+    /// Wait at most this long (milliseconds, 1 to 60000) for an answer before sending the
+    /// request again; once answers have been timed the wait follows the round trip below it.
     #[arg(long, default_value_t = 500, value_name = "T",
           value_parser = clap::value_parser!(u64).range(1..=60_000))]
     pub timeout_ms: u64,
-    /// Attempts per request before giving up on a silent controller.
+    /// Give up on a controller that sends nothing at all for this many timeouts (4 s with
+    /// the defaults).
     #[arg(long, default_value_t = 8, value_name = "N", value_parser = clap::value_parser!(u8).range(1..))]
     pub attempts: u8,
+    /// The longest the upload (or one command) may take on a link that keeps damaging
+    /// frames, seconds.
+    #[arg(long, default_value_t = 120.0, value_name = "SECONDS", value_parser = parse_seconds)]
+    pub budget: f64,
+    /// Measure the link first (probes of 8 to 200 bytes, the fraction of bytes damaged, the
+    /// chunk length to start the upload with); without PLAN only the test runs.
+    #[arg(long)]
+    pub link_test: bool,
     /// After the start (implies --start), print the execution monitor's reports and the
     /// status until the run ends, Ctrl-C, or --watch-for (exit status 4 on a divergence).
     #[arg(long)]
@@ -114,7 +137,10 @@ pub struct Args {
     pub json: bool,
 }
 
-/// Longest `--watch-for`: a day.
+/// Probes of each length in `--link-test`.
+const LINK_TEST_PROBES: u32 = 20;
+
+/// Longest `--watch-for` and `--budget`: a day.
 const MAX_WATCH_SECONDS: f64 = 86_400.0;
 
 fn parse_seconds(text: &str) -> Result<f64, String> {
@@ -174,19 +200,11 @@ pub fn push_error(e: PushError) -> CliError {
             PushError::Session(SessionError::Upload(
                 e @ (UploadError::DoesNotFit { .. }
                 | UploadError::TooManyJoints { .. }
-                | UploadError::InvalidPlan(_)
-                | UploadError::PlanTooLong),
+                | UploadError::InvalidPlan(_)),
             )) => CliError::input(e),
             PushError::Session(SessionError::Upload(UploadError::Handshake(h))) => {
                 CliError::failed(SessionError::Handshake(h))
             }
-            PushError::Session(SessionError::Upload(UploadError::NoResponse {
-                phase,
-                attempts,
-            })) => CliError::failed(format!(
-                "no answer from the controller during {phase:?} after {attempts} attempts: \
-                 is it powered, running the regrasp-mcu firmware, and on this port at this baud rate?"
-            )),
             PushError::Session(e) => CliError::failed(e),
         }
     }
@@ -207,7 +225,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         crate::output::hide_progress();
     }
     let watching = args.watch || args.watch_for.is_some();
-    let plan = Plan::read(&args.plan)?;
+    let plan = args.plan.as_deref().map(Plan::read).transpose()?;
     check_port(&args.port)?;
     let transport =
         SerialTransport::open(&args.port, args.baud).map_err(|e| open_error(&args.port, e))?;
@@ -216,6 +234,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         SessionConfig {
             timeout: Duration::from_millis(args.timeout_ms.max(1)),
             attempts: args.attempts,
+            budget: Duration::from_secs_f64(args.budget),
         },
     );
     // Human lines: stdout, or stderr when stdout carries the JSON document.
@@ -228,6 +247,30 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             // the watch for either (the controller plays on regardless).
             let _ = crate::output::println(line);
         }
+    };
+    let mut doc = serde_json::json!({});
+    let mut chunk_len = None;
+    if args.link_test {
+        crate::output::note(&format!(
+            "regrasp: testing the link to {} at {} baud: {} probes of each of {} lengths",
+            args.port,
+            args.baud,
+            LINK_TEST_PROBES,
+            PROBE_LENS.len()
+        ));
+        let test = link_test(&mut session, LINK_TEST_PROBES)
+            .map_err(|e| push_error(PushError::Session(e)))?;
+        for line in render::link_test_lines(&test) {
+            say(&line);
+        }
+        doc["link_test"] = render::link_test_json(&test);
+        chunk_len = Some(test.usable_chunk_len);
+    }
+    let Some(plan) = plan else {
+        if json {
+            crate::output::println(&format!("{doc:#}"))?;
+        }
+        return Ok(());
     };
     let header = *plan.view().header();
     crate::output::note(&format!(
@@ -250,6 +293,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         &plan,
         PushOptions {
             start: args.start || watching,
+            chunk_len,
         },
         &mut progress,
     );
@@ -279,13 +323,22 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         line_s,
         args.baud
     ));
+    if l.damage_seen() {
+        say(&format!(
+            "link: {} resends ({} after a nak, {} after a timeout); {}",
+            l.retries,
+            l.naks,
+            l.timeouts,
+            l.damage_summary()
+        ));
+    }
     if report.started {
         say(&format!(
             "started: controller {:?} at plan tick {}",
             report.status.state, report.status.plan_tick
         ));
     }
-    let mut doc = serde_json::json!({
+    let pushed = serde_json::json!({
         "plan_id": format!("{:#010x}", s.plan_id),
         "committed": {
             "plan_len": s.plan_len,
@@ -298,11 +351,21 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             "seconds": report.upload_time.as_secs_f64(),
             "requests": l.frames_sent,
             "retries": l.retries,
+            "naks": l.naks,
+            "timeouts": l.timeouts,
             "bytes_up": l.bytes_sent,
             "bytes_down": l.bytes_received,
+            "frames_from_controller": {
+                "accepted": l.frames.frames_ok,
+                "rejected": l.frames.rejected(),
+            },
+            "frames_to_controller_rejected": l.controller_counts.map(|(rejected, _)| rejected),
         },
         "started": report.started,
     });
+    for (key, value) in pushed.as_object().into_iter().flatten() {
+        doc[key] = value.clone();
+    }
     let mut outcome = WatchOutcome::Quiet;
     if watching {
         let monitored = match plan.view().monitor::<f64>(&[]) {

@@ -1,11 +1,69 @@
-//! How `regrasp push --watch` renders what the controller reports: one line per monitor
-//! report or status for a person, one JSON object for a program.
+//! How `regrasp push` renders what it learns: the monitor's reports and the status under
+//! `--watch`, the link test's table under `--link-test`; lines for a person, JSON objects for
+//! a program.
 
+use crate::transport::link_test::LinkTest;
 use regrasp_core::monitor::DivergenceKind;
 use regrasp_core::taxonomy::Finger;
 use regrasp_protocol::messages::{
     MonitorFault, MonitorReport, PolicyAction, ReportVerdict, Status,
 };
+
+/// The link test as lines: one per probed length, then the fit and the choice.
+pub fn link_test_lines(t: &LinkTest) -> Vec<String> {
+    let mut lines = vec![
+        "link test: chunk bytes  frame bytes  intact  nak  damaged answer  silent  median round trip"
+            .to_string(),
+    ];
+    for s in &t.sizes {
+        lines.push(format!(
+            "link test: {:11}  {:11}  {:3}/{:<3} {:4}  {:14}  {:6}  {}",
+            s.chunk_len,
+            s.frame_len,
+            s.answered,
+            s.probes,
+            s.naks,
+            s.damaged_answers,
+            s.silent,
+            s.median_round_trip.map_or("-".to_string(), |d| format!(
+                "{:.1} ms",
+                d.as_secs_f64() * 1e3
+            ))
+        ));
+    }
+    lines.push(format!(
+        "link test: {:.2} % of bytes damaged (fitted); the upload starts with {}-byte chunks ({:.1} s)",
+        t.byte_error_rate * 100.0,
+        t.usable_chunk_len,
+        t.elapsed.as_secs_f64()
+    ));
+    if t.byte_error_rate > 0.005 {
+        lines.push(
+            "link test: the link is damaging frames: check the cable, its ground and its distance from the servo power (or lower the baud rate)"
+                .to_string(),
+        );
+    }
+    lines
+}
+
+/// The link test as JSON.
+pub fn link_test_json(t: &LinkTest) -> serde_json::Value {
+    serde_json::json!({
+        "byte_error_rate": t.byte_error_rate,
+        "usable_chunk_len": t.usable_chunk_len,
+        "seconds": t.elapsed.as_secs_f64(),
+        "sizes": t.sizes.iter().map(|s| serde_json::json!({
+            "chunk_len": s.chunk_len,
+            "frame_len": s.frame_len,
+            "probes": s.probes,
+            "intact": s.answered,
+            "naks": s.naks,
+            "damaged_answers": s.damaged_answers,
+            "silent": s.silent,
+            "median_round_trip_ms": s.median_round_trip.map(|d| d.as_secs_f64() * 1e3),
+        })).collect::<Vec<_>>(),
+    })
+}
 
 /// A finger's name, or `-`.
 fn finger_name(r: &MonitorReport) -> &'static str {

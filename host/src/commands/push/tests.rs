@@ -10,6 +10,7 @@ fn quick() -> SessionConfig {
     SessionConfig {
         timeout: Duration::from_millis(5),
         attempts: 8,
+        ..SessionConfig::default()
     }
 }
 
@@ -82,6 +83,7 @@ fn a_silent_controller_is_reported_after_every_attempt_with_exit_status_1() {
         SessionConfig {
             timeout: Duration::from_millis(1),
             attempts: 3,
+            ..SessionConfig::default()
         },
     );
     let cli = push_error(
@@ -127,13 +129,15 @@ fn a_plan_too_large_for_the_controller_is_bad_input_and_a_mismatch_a_failure() {
     let cli = push_error(mismatch);
     assert_eq!(cli.exit_code(), 1);
     assert!(cli.to_string().contains("version mismatch"), "{cli}");
-    let silent = PushError::Session(SessionError::Upload(UploadError::NoResponse {
-        phase: regrasp_protocol::upload::Phase::Handshake,
+    let silent = PushError::Session(SessionError::NoResponse {
+        what: "hello".into(),
         attempts: 8,
-    }));
+        silent_ms: 4000,
+    });
     let cli = push_error(silent);
     assert_eq!(cli.exit_code(), 1);
     assert!(cli.to_string().contains("no answer"), "{cli}");
+    assert!(cli.to_string().contains("is it powered"), "{cli}");
     let wrong = PushError::Verification("x".into());
     assert_eq!(push_error(wrong).exit_code(), 3);
 }
