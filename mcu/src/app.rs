@@ -558,7 +558,13 @@ impl App {
             if self.pending_arm == Some(req.id) {
                 return; // a retry while its pose read runs: answered when done
             }
-            if let (Some(_), Some(header)) = (self.ctrl.player(), self.ctrl.store().header()) {
+            // A retry of the arm already carried out (its answer was lost on the link) is
+            // answered from memory at once: reading the pose again, on a bus now busy holding
+            // it with goal packets, could keep the host waiting for seconds.
+            let retry = self.ctrl.answers_from_memory(req.id);
+            if let (false, Some(_), Some(header)) =
+                (retry, self.ctrl.player(), self.ctrl.store().header())
+            {
                 info!(
                     "arm: reading the present pose of {} servos",
                     header.joint_count

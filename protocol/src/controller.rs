@@ -137,6 +137,12 @@ impl<const N: usize> Controller<N> {
         plan.keyframes().next().map(|kf| kf.positions)
     }
 
+    /// Whether request `id` is the one last carried out, so that [`Controller::handle`] would
+    /// answer it from memory and carry nothing out (a retry whose first answer was lost).
+    pub fn answers_from_memory(&self, id: u16) -> bool {
+        self.connected && self.last.as_ref().is_some_and(|(last, _)| *last == id)
+    }
+
     /// Carries out `request` at tick `now`; `present` is the servos' present pose in joint
     /// order (used by arm; give an empty slice if it could not be read).
     pub fn handle(&mut self, request: &Request, now: Tick, present: &[i16]) -> Response {

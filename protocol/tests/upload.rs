@@ -724,7 +724,7 @@ fn a_chunk_overlapping_what_the_store_holds_adds_only_its_new_bytes() {
     store.begin(&UploadHeader { plan_id: 2, ..up }).unwrap();
     let past = Chunk {
         offset: 0,
-        data: heapless::Vec::from_slice(&vec![0u8; 200]).unwrap(),
+        data: heapless::Vec::from_slice(&[0u8; 200]).unwrap(),
     };
     let short = UploadHeader {
         plan_id: 3,

@@ -79,10 +79,25 @@ fn push_through_noise(p: f64, seed: u64, budget_s: Option<u32>) -> Option<Outcom
     let faults = proxy.counts();
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    // A failure: its message, and the end of the firmware's log, to tell what happened.
     let message = if out.status.success() {
         String::new()
     } else {
-        stderr.lines().last().unwrap_or("").to_string()
+        let log = run.rig.log();
+        let tail: Vec<&str> = log
+            .lines()
+            .rev()
+            .filter(|l| !l.contains("heartbeat"))
+            .take(12)
+            .collect();
+        format!(
+            "{}\n    firmware: {}",
+            stderr.lines().last().unwrap_or(""),
+            tail.into_iter()
+                .rev()
+                .collect::<Vec<_>>()
+                .join("\n    firmware: ")
+        )
     };
     let played = judge(&run);
     Some(Outcome {
@@ -161,19 +176,18 @@ fn describe(p: f64, seed: u64, o: &Outcome) -> String {
 
 #[test]
 fn a_push_through_a_cable_damaging_1_5_percent_of_bytes_uploads_starts_and_plays_exactly() {
-    for seed in [1] {
-        let Some(o) = push_through_noise(0.005, seed, None) else {
-            return;
-        };
-        let line = describe(0.005, seed, &o);
-        eprintln!("link noise: {line}");
-        assert!(
-            o.faults.0.faults() > 0 && o.faults.1.faults() > 0,
-            "no damage: {line}"
-        );
-        assert!(o.pushed, "the push failed: {line}");
-        assert!(matches!(o.played, Played::Exactly { .. }), "{line}");
-    }
+    let seed = 1;
+    let Some(o) = push_through_noise(0.005, seed, None) else {
+        return;
+    };
+    let line = describe(0.005, seed, &o);
+    eprintln!("link noise: {line}");
+    assert!(
+        o.faults.0.faults() > 0 && o.faults.1.faults() > 0,
+        "no damage: {line}"
+    );
+    assert!(o.pushed, "the push failed: {line}");
+    assert!(matches!(o.played, Played::Exactly { .. }), "{line}");
 }
 
 #[test]
@@ -188,12 +202,15 @@ fn a_push_through_a_cable_damaging_9_percent_of_bytes_fails_naming_the_damaged_l
         return; // it got through after all: played exactly, checked above
     }
     assert_eq!(o.status, Some(1), "{line}");
+    let said = o.message.lines().next().unwrap_or("");
     assert!(
-        o.message.contains("damag"),
-        "the message does not name the damaged link: {line}"
+        said.contains("the link is damaging frames")
+            && said.contains("frames from the controller failed their checks")
+            && said.contains("the controller threw away"),
+        "the message does not name the damaged link with its counts: {line}"
     );
     assert!(
-        !o.message.contains("is it powered"),
+        !said.contains("is it powered"),
         "the message blames a silent controller: {line}"
     );
 }
@@ -250,6 +267,11 @@ fn sweep() {
     let Ok(rates) = std::env::var("REGRASP_LINK_SWEEP") else {
         return;
     };
+    // REGRASP_LINK_FIRST_SEED: replays from a given seed (the sweep prints each run's).
+    let first_seed: u64 = std::env::var("REGRASP_LINK_FIRST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let seeds: u64 = std::env::var("REGRASP_LINK_SEEDS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -261,7 +283,7 @@ fn sweep() {
     for rate in rates.split(',') {
         let p: f64 = rate.trim().parse::<f64>().expect("a rate in percent") / 100.0;
         let mut outcomes = Vec::new();
-        for seed in 1..=seeds {
+        for seed in first_seed..first_seed + seeds {
             let Some(o) = push_through_noise(p, seed, None) else {
                 return;
             };

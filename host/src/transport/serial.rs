@@ -46,6 +46,7 @@ pub fn available_ports() -> Vec<String> {
 /// A serial port, 8N1, no flow control.
 pub struct SerialTransport {
     port: Box<dyn serialport::SerialPort>,
+    baud: u32,
 }
 
 impl SerialTransport {
@@ -68,7 +69,7 @@ impl SerialTransport {
             Ok(port) => {
                 // Bytes from before this session (an earlier run's answers) are not ours.
                 let _ = port.clear(serialport::ClearBuffer::Input);
-                Ok(Self { port })
+                Ok(Self { port, baud })
             }
             Err(e) => {
                 let hint = match e.kind {
@@ -98,6 +99,13 @@ impl SerialTransport {
 
 impl Transport for SerialTransport {
     fn send(&mut self, bytes: &[u8]) -> io::Result<()> {
+        // The port's timeout is whatever the last receive waited, perhaps a millisecond; a
+        // write into a momentarily full output queue (a busy USB adapter, a pty whose reader
+        // lags) gets the bytes' line time and a second more before it counts as failed.
+        let line_us = bytes.len() as u64 * 10 * 1_000_000 / u64::from(self.baud.max(1));
+        self.port
+            .set_timeout(Duration::from_secs(1) + Duration::from_micros(line_us))
+            .map_err(|e| io::Error::other(e.description))?;
         self.port.write_all(bytes)?;
         self.port.flush()
     }

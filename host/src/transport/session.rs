@@ -15,7 +15,8 @@
 //!   [`SessionConfig::timeout`] and, once answers have been timed, follows the measured round
 //!   trip ([`RoundTrip`]: 2 x the smoothed round trip + 4 x its deviation, TCP's estimator
 //!   with Karn's rule: only answers to requests sent once are timed), never above the
-//!   configured timeout nor below [`MIN_RESEND_AFTER`].
+//!   configured timeout nor below [`MIN_RESEND_AFTER`]; each timeout in a row doubles the wait
+//!   (up to the configured timeout), so a controller gone silent is not flooded.
 //!
 //! **Giving up** has two causes, told apart in the error:
 //! - the controller sends nothing at all (not a byte) for `attempts x timeout`:
@@ -540,6 +541,7 @@ impl<T: Transport> Session<T> {
     ) -> Result<E::Output, SessionError> {
         let began = Instant::now();
         let mut attempts = 0u64;
+        let mut timeouts_in_a_row = 0u32;
         loop {
             let Some(request) = exchange.request() else {
                 return Err(SessionError::Unexpected {
@@ -554,16 +556,23 @@ impl<T: Transport> Session<T> {
             attempts += 1;
             self.send(&request)?;
             let sent_at = Instant::now();
-            let deadline = sent_at + self.round_trip.resend_after(self.config.timeout);
+            let wait = self
+                .round_trip
+                .resend_after(self.config.timeout)
+                .saturating_mul(1 << timeouts_in_a_row.min(16))
+                .min(self.config.timeout);
+            let deadline = sent_at + wait;
             loop {
                 match self.receive(deadline)? {
                     Some(Incoming::Msg(CtrlMsg::Nak { rejected, accepted })) => {
                         self.stats.naks += 1;
                         self.stats.controller_counts = Some((rejected, accepted));
+                        timeouts_in_a_row = 0;
                         exchange.on_loss(true);
                         break;
                     }
                     Some(Incoming::Damaged) => {
+                        timeouts_in_a_row = 0;
                         exchange.on_loss(true);
                         break;
                     }
@@ -578,12 +587,14 @@ impl<T: Transport> Session<T> {
                             if !resent {
                                 self.round_trip.sample(sent_at.elapsed());
                             }
+                            timeouts_in_a_row = 0;
                             break;
                         }
                         Step::NotAnswer(msg) => self.keep(msg),
                     },
                     None => {
                         self.stats.timeouts += 1;
+                        timeouts_in_a_row += 1;
                         exchange.on_loss(false);
                         let quiet_since = self.last_heard.map_or(began, |t| t.max(began));
                         let silent = quiet_since.elapsed();
@@ -757,5 +768,93 @@ impl<T: Transport> Session<T> {
             },
             other => other,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transport::fault::{FaultRates, FaultyTransport};
+    use crate::transport::memory::InMemoryController;
+
+    /// A controller that is alive but whose every answer arrives damaged: a frame that is
+    /// valid COBS but fails its CRC, after each request.
+    #[derive(Default)]
+    struct Garbled {
+        owed: usize,
+    }
+
+    impl Transport for Garbled {
+        fn send(&mut self, _bytes: &[u8]) -> io::Result<()> {
+            self.owed += 1;
+            Ok(())
+        }
+        fn receive(&mut self, buf: &mut [u8], timeout: Duration) -> io::Result<usize> {
+            const DAMAGED: [u8; 8] = [0, 6, 1, 2, 3, 4, 5, 0];
+            if self.owed == 0 || buf.len() < DAMAGED.len() {
+                std::thread::sleep(timeout);
+                return Ok(0);
+            }
+            self.owed -= 1;
+            buf[..DAMAGED.len()].copy_from_slice(&DAMAGED);
+            Ok(DAMAGED.len())
+        }
+    }
+
+    #[test]
+    fn a_link_that_damages_every_answer_is_named_with_its_counts_not_taken_for_silence() {
+        let config = SessionConfig {
+            timeout: Duration::from_millis(5),
+            attempts: 2,
+            budget: Duration::from_millis(100),
+        };
+        let mut session = Session::new(Garbled::default(), config);
+        let err = session.hello().unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, SessionError::LinkDamaged { .. }), "{text}");
+        assert!(text.contains("the link is damaging frames"), "{text}");
+        assert!(
+            text.contains("frames from the controller failed their checks"),
+            "{text}"
+        );
+        assert!(!text.contains("is it powered"), "{text}");
+        // Each damaged answer triggered a resend at once: many more than the silence rule's
+        // two attempts went out within the budget.
+        assert!(session.stats().retries > 10, "{:?}", session.stats());
+    }
+
+    #[test]
+    fn a_controller_gone_silent_gets_fewer_resends_each_wait_doubling_then_no_response() {
+        let config = SessionConfig {
+            timeout: Duration::from_millis(160),
+            attempts: 4,
+            ..SessionConfig::default()
+        };
+        let link = FaultyTransport::new(InMemoryController::<4096>::new(), FaultRates::NONE, 1);
+        let mut session = Session::new(link, config);
+        session.hello().unwrap();
+        // The round trip in memory is microseconds: the resend wait is at its floor.
+        assert_eq!(
+            session.round_trip().resend_after(config.timeout),
+            MIN_RESEND_AFTER
+        );
+        session.transport_mut().set_rates(FaultRates {
+            drop: 1.0,
+            ..FaultRates::NONE
+        });
+        let before = session.stats().frames_sent;
+        let began = Instant::now();
+        let err = session.status().unwrap_err();
+        let elapsed = began.elapsed();
+        let sent = session.stats().frames_sent - before;
+        assert!(matches!(err, SessionError::NoResponse { .. }), "{err}");
+        assert!(err.to_string().contains("is it powered"), "{err}");
+        // Silence for 4 x 160 ms. Waits of 20, 40, 80, 160, 160, ... ms: about 7 sends, where
+        // a fixed 20 ms wait would have sent 32.
+        assert!(elapsed >= config.silence_limit(), "{elapsed:?}");
+        assert!(
+            (4..=9).contains(&sent),
+            "{sent} requests sent to a silent controller"
+        );
     }
 }

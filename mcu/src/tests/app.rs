@@ -88,6 +88,32 @@ fn a_plan_arms_at_the_servos_present_pose_and_plays_every_tick_to_its_last_keyfr
 }
 
 #[test]
+fn a_retried_arm_whose_answer_was_lost_is_answered_from_memory_without_a_second_pose_read() {
+    let mut rig = Rig::new(&[(1, 100), (2, -50)], false);
+    rig.upload(&ramp_plan());
+    rig.host.send_with_id(40, HostMsg::Arm);
+    let first = rig.answer_to(40);
+    assert!(matches!(first, CtrlMsg::Ack { id: 40, .. }), "{first:?}");
+    let reads = rig.bus.reads().len();
+    assert_eq!(reads, 2, "the arm read both servos once");
+    // The answer is lost; the host sends the same request again. Armed, the bus now carries
+    // goal packets every tick; the retry must not wait for a second read among them.
+    rig.host.send_with_id(40, HostMsg::Arm);
+    rig.run_ms(2);
+    let again = rig.host.take_messages();
+    assert_eq!(
+        again,
+        vec![first],
+        "the retry is answered at once, as the first time"
+    );
+    assert_eq!(
+        rig.bus.reads().len(),
+        reads,
+        "the retry read the pose again"
+    );
+}
+
+#[test]
 fn an_estop_during_the_arms_pose_read_cancels_the_arm_and_no_goal_follows() {
     let mut rig = Rig::new(&[(1, 100), (2, -50)], false);
     rig.upload(&ramp_plan());

@@ -36,9 +36,10 @@ mismatch). Its host link is USART1 (PA9 TX, PA10 RX on the real board, 8N1, 1152
 by default); under QEMU it is the first -serial (e.g. -serial pty, then give the \
 /dev/pts/N that QEMU prints).
 
-The upload is all-or-nothing: the plan goes in numbered chunks, each acknowledged and \
-resent on a timeout; the controller commits it only when its length and CRC-32 match and \
-every keyframe decodes, and a failed upload leaves no plan at all. A plan already on the \
+The upload is all-or-nothing: the plan goes in chunks, each acknowledged with the bytes \
+the controller holds (the next chunk starts there) and resent when lost; the controller \
+commits it only when its length and CRC-32 match and every keyframe decodes, and a failed \
+upload leaves no plan at all. A plan already on the \
 controller is replaced (refused while one is playing: stop it first).
 
 On a noisy cable: a damaged frame is resent at once (the controller says when one of ours \
@@ -106,7 +107,7 @@ pub struct Args {
           value_parser = clap::value_parser!(u32).range(300..=12_000_000))]
     pub baud: u32,
     /// After the upload, arm (torque on at the servos' present pose) and start playback.
-    #[arg(long)]
+    #[arg(long, requires = "plan")]
     pub start: bool,
     /// Wait at most this long (milliseconds, 1 to 60000) for an answer before sending the
     /// request again; once answers have been timed the wait follows the round trip below it.
@@ -127,10 +128,10 @@ pub struct Args {
     pub link_test: bool,
     /// After the start (implies --start), print the execution monitor's reports and the
     /// status until the run ends, Ctrl-C, or --watch-for (exit status 4 on a divergence).
-    #[arg(long)]
+    #[arg(long, requires = "plan")]
     pub watch: bool,
     /// Stop watching after this many seconds (implies --watch).
-    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds)]
+    #[arg(long, value_name = "SECONDS", value_parser = parse_seconds, requires = "plan")]
     pub watch_for: Option<f64>,
     /// Print one JSON document to stdout (with --watch: every report), human lines to stderr.
     #[arg(long)]
