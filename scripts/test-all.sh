@@ -22,6 +22,9 @@ else
     mujoco_env="$(bash scripts/install-mujoco.sh)"
     eval "$mujoco_env"
 fi
+# A whole build from scratch (CI's clean checkout): incremental compilation's caches would
+# only be written, never read, and cost build time; a developer's `cargo test` keeps them.
+export CARGO_INCREMENTAL=0
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
