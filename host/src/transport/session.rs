@@ -607,6 +607,17 @@ impl<T: Transport> Session<T> {
             }
             if began.elapsed() > self.config.budget {
                 let stats = self.stats();
+                if !stats.damage_seen() {
+                    // Talking, undamaged, yet never answering this request.
+                    return Err(SessionError::Unexpected {
+                        what: "the request",
+                        reply: format!(
+                            "{} got no answer in the {} s budget, though the controller kept sending undamaged frames",
+                            what(),
+                            self.config.budget.as_secs_f64()
+                        ),
+                    });
+                }
                 return Err(SessionError::LinkDamaged {
                     what: what(),
                     how: format!(
