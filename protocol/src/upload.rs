@@ -478,13 +478,11 @@ impl<'a> Uploader<'a> {
     fn on_loss(&mut self) {
         self.resent = true;
         if let Phase::Chunk(_) = self.phase {
-            let before = self.chunk_len.get();
             self.chunk_len.on_loss();
-            let shorter = self.chunk_len.get() < before;
-            let longer_than_rest = self.in_flight.as_ref().is_some_and(|r| {
+            let too_long = self.in_flight.as_ref().is_some_and(|r| {
                 matches!(&r.msg, HostMsg::Chunk(c) if c.data.len() > usize::from(self.chunk_len.get()))
             });
-            if shorter && longer_than_rest {
+            if too_long {
                 self.in_flight = None; // rebuilt shorter, under a new id
             }
         }
@@ -522,13 +520,12 @@ pub fn wire_cost(plan: &[u8]) -> Result<WireCost, UploadError> {
         host_bytes: 0,
         controller_bytes: 0,
     };
-    let mut frame = [0u8; MAX_FRAME_LEN];
     let view = PlanView::parse(plan).map_err(UploadError::InvalidPlan)?;
     let summary = crate::store::summary(view.header(), Some(view));
     while let Some(request) = up.request() {
         let request = request.clone();
         cost.exchanges += 1;
-        cost.host_bytes += frame_len(&request, &mut frame);
+        cost.host_bytes += wire_len(&request);
         let reply = match &request.msg {
             HostMsg::Hello(_) => CtrlMsg::Hello(HelloReply {
                 hello: Hello::OURS,
@@ -556,7 +553,7 @@ pub fn wire_cost(plan: &[u8]) -> Result<WireCost, UploadError> {
                 ack: Ack::Done,
             },
         };
-        cost.controller_bytes += frame_len(&reply, &mut frame);
+        cost.controller_bytes += wire_len(&reply);
         if let Progress::Done(_) = up.on_reply(&reply)? {
             break;
         }
@@ -564,7 +561,8 @@ pub fn wire_cost(plan: &[u8]) -> Result<WireCost, UploadError> {
     Ok(cost)
 }
 
-/// A frame's bytes on the wire: the frame and the separator sent before it.
-fn frame_len<T: serde::Serialize>(msg: &T, frame: &mut [u8]) -> u32 {
-    encode_frame(msg, frame).map_or(0, |n| n as u32 + 1)
+/// A message's bytes on the wire: its frame and the separator sent before it (0 for a
+/// message too long to frame).
+pub fn wire_len<T: serde::Serialize>(msg: &T) -> u32 {
+    encode_frame(msg, &mut [0u8; MAX_FRAME_LEN]).map_or(0, |n| n as u32 + 1)
 }

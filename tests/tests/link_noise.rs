@@ -99,7 +99,7 @@ fn push_through_noise(p: f64, seed: u64, budget_s: Option<u32>) -> Option<Outcom
                 .join("\n    firmware: ")
         )
     };
-    let played = judge(&run);
+    let played = judge(&run, out.status.success());
     Some(Outcome {
         pushed: out.status.success(),
         status: out.status.code(),
@@ -113,11 +113,18 @@ fn push_through_noise(p: f64, seed: u64, budget_s: Option<u32>) -> Option<Outcom
 
 /// What the controller did with the plan: started (its log says so) and then played to its
 /// end tick for tick as simulated, or never started with only the held pose on the bus.
-fn judge(run: &ExampleRun) -> Played {
+fn judge(run: &ExampleRun, pushed: bool) -> Played {
     let emu = &run.rig;
-    // A start the host did not hear acknowledged still counts: it must then play exactly.
-    thread_sleep_ms(300);
-    if !emu.log().contains("start: done") {
+    // A push that succeeded started the plan: wait for the log to say so (the log reader may
+    // lag). One that failed may still have started it (its acknowledgement lost): give the
+    // last request on the link a moment, then look; that start must then play exactly too.
+    let started = if pushed {
+        emu.wait_for("start: done", qemu::EVENT_WAIT_LIMIT)
+    } else {
+        std::thread::sleep(Duration::from_millis(300));
+        emu.log().contains("start: done")
+    };
+    if !started {
         let goals = emu.bus().goal_vectors(&run.ids);
         let first = &run.sim[0];
         return match goals.iter().find(|g| g.as_ref() != Some(first)) {
@@ -151,10 +158,6 @@ fn judge(run: &ExampleRun) -> Played {
                 .unwrap_or_else(|| "the bus does not match the simulation".into()),
         ),
     }
-}
-
-fn thread_sleep_ms(ms: u64) {
-    std::thread::sleep(Duration::from_millis(ms));
 }
 
 fn describe(p: f64, seed: u64, o: &Outcome) -> String {

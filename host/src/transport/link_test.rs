@@ -13,11 +13,9 @@
 
 use std::time::{Duration, Instant};
 
-use regrasp_protocol::frame::encode_frame;
 use regrasp_protocol::messages::{Chunk, CtrlMsg, HostMsg, Refusal, Request, CHUNK_LEN};
 use regrasp_protocol::plan::PlanRejected;
-use regrasp_protocol::upload::MIN_CHUNK_LEN;
-use regrasp_protocol::MAX_FRAME_LEN;
+use regrasp_protocol::upload::{wire_len, MIN_CHUNK_LEN};
 
 use super::session::{Probe, Session, SessionError};
 use super::Transport;
@@ -150,11 +148,9 @@ pub fn link_test<T: Transport>(
     })
 }
 
-/// The wire length of a probe of `len` bytes.
+/// The wire length of a probe of `len` bytes, its separator included.
 fn frame_len(len: u16) -> usize {
-    let mut frame = [0u8; MAX_FRAME_LEN];
-    // The separator before the frame counts too.
-    encode_frame(&probe_request(0xFFFF, len), &mut frame).map_or(0, |n| n + 1)
+    wire_len(&probe_request(0xFFFF, len)) as usize
 }
 
 /// The byte error rate that makes the observed successes most likely: frames of `n` bytes

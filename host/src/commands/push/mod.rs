@@ -249,7 +249,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             let _ = crate::output::println(line);
         }
     };
-    let mut doc = serde_json::json!({});
+    let mut link_test_doc = None;
     let mut chunk_len = None;
     if args.link_test {
         crate::output::note(&format!(
@@ -264,11 +264,12 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         for line in render::link_test_lines(&test) {
             say(&line);
         }
-        doc["link_test"] = render::link_test_json(&test);
+        link_test_doc = Some(render::link_test_json(&test));
         chunk_len = Some(test.usable_chunk_len);
     }
     let Some(plan) = plan else {
         if json {
+            let doc = serde_json::json!({ "link_test": link_test_doc });
             crate::output::println(&format!("{doc:#}"))?;
         }
         return Ok(());
@@ -339,7 +340,7 @@ pub fn run(args: &Args) -> Result<(), CliError> {
             report.status.state, report.status.plan_tick
         ));
     }
-    let pushed = serde_json::json!({
+    let mut doc = serde_json::json!({
         "plan_id": format!("{:#010x}", s.plan_id),
         "committed": {
             "plan_len": s.plan_len,
@@ -364,8 +365,8 @@ pub fn run(args: &Args) -> Result<(), CliError> {
         },
         "started": report.started,
     });
-    for (key, value) in pushed.as_object().into_iter().flatten() {
-        doc[key] = value.clone();
+    if let Some(test) = link_test_doc {
+        doc["link_test"] = test;
     }
     let mut outcome = WatchOutcome::Quiet;
     if watching {

@@ -86,6 +86,7 @@ fn a_silent_controller_is_reported_after_every_attempt_with_exit_status_1() {
             ..SessionConfig::default()
         },
     );
+    let began = std::time::Instant::now();
     let cli = push_error(
         push(
             &mut session,
@@ -97,7 +98,14 @@ fn a_silent_controller_is_reported_after_every_attempt_with_exit_status_1() {
     );
     assert_eq!(cli.exit_code(), 1);
     assert!(cli.to_string().contains("no answer"), "{cli}");
-    assert_eq!(session.stats().frames_sent, 3);
+    // Given up once silent for attempts x timeout: after at most one send per timeout (how
+    // many fit depends on how long the sleeps took, so only the bound is certain).
+    assert!(began.elapsed() >= session.config().silence_limit());
+    assert!(
+        (1..=3).contains(&session.stats().frames_sent),
+        "{:?}",
+        session.stats()
+    );
 }
 
 #[test]
