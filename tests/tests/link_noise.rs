@@ -8,7 +8,7 @@
 //! uploads, starts and plays; at 3 % (9 %) the push fails and its message names the damaged
 //! link with its counts, not a silent controller.
 //!
-//! The test run checks one seed at 0.5 % and one at 3 % (with a 10 s budget instead of the
+//! The test run checks one seed at 0.5 % and one at 3 % (with a 4 s budget instead of the
 //! default 120 s, so that giving up takes less long). The sweep of the closing notes (the
 //! success rate and upload time per rate, 10 seeds each) is the same code:
 //! `REGRASP_LINK_SWEEP=0,0.1,0.5,1,2,3 REGRASP_LINK_SEEDS=10 cargo test -p regrasp-tests
@@ -195,7 +195,7 @@ fn a_push_through_a_cable_damaging_1_5_percent_of_bytes_uploads_starts_and_plays
 
 #[test]
 fn a_push_through_a_cable_damaging_9_percent_of_bytes_fails_naming_the_damaged_link() {
-    let Some(o) = push_through_noise(0.03, 7, Some(10)) else {
+    let Some(o) = push_through_noise(0.03, 7, Some(4)) else {
         return;
     };
     let line = describe(0.03, 7, &o);
